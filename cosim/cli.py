@@ -9,7 +9,7 @@ from . import __version__
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="cosim",
         description="Spherical inverted pendulum on a KUKA LWR IV+: build the plant and controller "
         "FMUs, compute the swing-up trajectory and co-simulate the thesis scenarios.",
@@ -19,10 +19,18 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a scenario (default: thesis-stabilization), building missing FMUs")
     r.add_argument("scenario", nargs="?", default=None, help="scenario name (see `cosim list`) or TOML file")
-    r.add_argument("--out", default=None, help="results folder (default: results/<name>-<time>)")
-    r.add_argument("--json", action="store_true", help="print the metrics as one JSON object, nothing else")
+    r.add_argument("--out", default=None,
+                   help="results folder (default: results/<name>-<time>); must not exist or be empty")
+    r.add_argument("--force", action="store_true",
+                   help="replace the results of an earlier run in --out (never a foreign folder)")
+    r.add_argument("--json", action="store_true",
+                   help="print the metrics as one JSON object, nothing else (on failure: {\"error\": ...})")
     r.add_argument("--coupling", choices=["gauss-seidel", "jacobi"], default=None,
-                   help="override the scenario's coupling")
+                   help="override the scenario's coupling (jacobi is refused where it delays a "
+                   "feedback loop, see --allow-jacobi-delay)")
+    r.add_argument("--allow-jacobi-delay", action="store_true",
+                   help="run jacobi coupling even though it delays a feedback loop by one step "
+                   "per direct-feedthrough FMU")
     r.add_argument("--fmu-dir", default=None,
                    help="FMU folder (default: the scenario's fmu_dir; build/fmus is built if missing)")
     r.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time (s)")
@@ -35,7 +43,8 @@ def _parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compare", help="run scenarios (or read results folders) and print one metrics table")
     c.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    c.add_argument("--json", action="store_true", help="print the metrics of every run as JSON")
+    c.add_argument("--json", action="store_true",
+                   help="print the metrics of every run as JSON (on failure: {\"error\": ...})")
     c.add_argument("--fmu-dir", default=None, help="FMU folder (default: each scenario's, built if it is build/fmus)")
     c.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -63,14 +72,46 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as a JSON error object too when ``--json`` was asked for."""
+
+    json_wanted = False
+
+    def error(self, message):
+        if _Parser.json_wanted:
+            from .errors import print_json_error
+
+            print_json_error("UsageError", f"{self.prog}: {message}")
+            self.exit(2)
+        super().error(message)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    _Parser.json_wanted = "--json" in argv
     try:
         return _dispatch(argv)
+    except KeyboardInterrupt as e:  # Ctrl-C: one line, the conventional exit code 128 + SIGINT
+        where = getattr(e, "out_dir", None)
+        print("cosim: interrupted" + (f"; partial results in {where} (marked INCOMPLETE)"
+                                      if where else ""), file=sys.stderr)
+        if _Parser.json_wanted:
+            from .errors import print_json_error
+
+            print_json_error("KeyboardInterrupt", "interrupted",
+                             out_dir=str(where) if where else None)
+        return 130
     except BrokenPipeError:  # e.g. `cosim trajectory | head`: the reader left, stop quietly
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except Exception as e:  # a bug: under --json still one JSON object, then the traceback
+        if _Parser.json_wanted:
+            from .errors import print_json_error
+
+            print_json_error(type(e).__name__, str(e), internal=True)
+        raise
 
 
 def _dispatch(argv: list[str] | None) -> int:

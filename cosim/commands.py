@@ -6,21 +6,25 @@ import sys
 from pathlib import Path
 
 
-def _prepare(name: str, fmu_dir_arg: str | None, quiet: bool, prog: str):
+def _prepare(name: str, fmu_dir_arg: str | None, quiet: bool, prog: str, json_out: bool = False):
     """Check the scenario (no FMU opened), then build the project's FMUs when the scenario uses
     the project's folder. Returns ``(fmu_dir or None, exit code or None)``."""
     from .api import ScenarioError, load_scenario
+    from .errors import print_json_error, report
 
     try:
         scenario = load_scenario(name)
     except ScenarioError as e:
-        print(f"{prog}: {e}", file=sys.stderr)
+        report(prog, e, json_out)
         return None, 2
     if fmu_dir_arg is not None:
         return Path(fmu_dir_arg), None
     if Path(scenario.fmu_dir) == Path("build/fmus"):  # the project's FMUs: build what changed
         rc = build("build/fmus", quiet=quiet)
         if rc:
+            if json_out:
+                print_json_error("BuildError", "building the project's FMUs into build/fmus "
+                                 "failed (the compiler's message is on stderr)")
             return None, rc
     return None, None  # the scenario's own fmu_dir
 
@@ -30,26 +34,29 @@ def run(args) -> int:
     import json
 
     from .api import DEFAULT_SCENARIO, FmuError, ScenarioError, run_scenario
+    from .errors import report
+    from .results import CouplingRefused
 
     name = args.scenario or DEFAULT_SCENARIO
     quiet = args.quiet or args.json
-    fmu_dir, rc = _prepare(name, args.fmu_dir, quiet, "cosim run")
+    fmu_dir, rc = _prepare(name, args.fmu_dir, quiet, "cosim run", args.json)
     if rc is not None:
         return rc
     try:
         result = run_scenario(name, out_dir=args.out, quiet=quiet, coupling=args.coupling,
                               fmu_dir=fmu_dir, plots=not args.no_plots, stop_time=args.stop_time,
-                              fast=not args.python_loop)
-    except ScenarioError as e:
-        print(f"cosim run: {e}", file=sys.stderr)
+                              fast=not args.python_loop, force=args.force,
+                              jacobi_delay_ok=args.allow_jacobi_delay)
+    except (ScenarioError, CouplingRefused) as e:
+        report("cosim run", e, args.json)
         return 2
     except FmuError as e:
-        print(f"cosim run: {e}", file=sys.stderr)
-        if getattr(e, "out_dir", None):
-            print(f"cosim run: partial results in {e.out_dir} (marked INCOMPLETE)", file=sys.stderr)
+        where = getattr(e, "out_dir", None)
+        report("cosim run", e, args.json,
+               f"partial results in {where} (marked INCOMPLETE)" if where else None)
         return 1
-    except OSError as e:  # e.g. --out names a folder that is not a results folder
-        print(f"cosim run: {e}", file=sys.stderr)
+    except OSError as e:  # --out exists, is locked by another run, or cannot be created
+        report("cosim run", e, args.json)
         return 2
     if args.json:
         print(json.dumps(result.metrics, default=float))
@@ -72,24 +79,36 @@ def list_() -> int:
 
 def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = None,
             quiet: bool = False) -> int:
-    """``cosim compare``: run (or read) each entry, one metrics table; builds like ``cosim run``."""
+    """``cosim compare``: run (or read) each entry, one metrics table; builds like ``cosim run``.
+    A results folder is read (an INCOMPLETE one is refused with its reason)."""
     import json
 
     from .api import FmuError, ScenarioError, compare as compare_table, compare_metrics
+    from .errors import report
+    from .results import IncompleteResultsError, read_results_metrics
 
+    built = False
     for n in names:
-        if (Path(n) / "metrics.json").is_file():  # an existing results folder: nothing to run
+        if Path(n).is_dir():  # a results folder: nothing to run, but say now if it is unusable
+            try:
+                read_results_metrics(n)
+            except (IncompleteResultsError, OSError, ValueError) as e:
+                report("cosim compare", e, json_out)
+                return 2
             continue
-        _, rc = _prepare(n, fmu_dir, quiet or json_out, "cosim compare")
+        # the project's FMUs are checked once, not once per scenario
+        _, rc = _prepare(n, fmu_dir if fmu_dir or not built else "build/fmus",
+                         quiet or json_out, "cosim compare", json_out)
         if rc is not None:
             return rc
+        built = built or fmu_dir is None
     try:
         if json_out:
             print(json.dumps(compare_metrics(names, fmu_dir=fmu_dir, quiet=True), default=float))
         else:
             print(compare_table(names, fmu_dir=fmu_dir, quiet=quiet))
-    except (ScenarioError, FmuError, OSError) as e:
-        print(f"cosim compare: {e}", file=sys.stderr)
+    except (ScenarioError, FmuError, IncompleteResultsError, OSError) as e:
+        report("cosim compare", e, json_out)
         return 1
     return 0
 

@@ -31,10 +31,57 @@ KEYS = [
     "swingup_max_feedback_torque_nm", "swingup_max_feedback_torque_per_axis_nm",
     "max_pendulum_deflection_deg", "max_robot_deflection_deg",
     "cartesian_max_position_error_mm", "cartesian_max_position_error_per_axis_mm",
+    "cartesian_max_position_error_after_fade_mm",
     "cartesian_max_velocity_error_mm_s", "cartesian_max_velocity_error_per_axis_mm_s",
+    "cartesian_max_velocity_error_after_fade_mm_s",
+    "limit_cycle_amplitude_deg", "limit_cycle_window_s",
     "final_tool_position_error_mm", "limit_violations", "first_limit_violation_s",
-    "sim_seconds", "steps", "wall_seconds", "real_time_factor", "notes",
+    "sim_seconds", "steps", "init_seconds", "loop_seconds", "us_per_step", "real_time_factor",
+    "notes",
 ]
+
+LIMIT_CYCLE_WINDOW_S = 3.0  # default [metrics].limit_cycle_window_s: two periods of the 6.3 cycle
+
+# What every metric means: written to metrics.json ("definitions") and below the table.
+DEFINITIONS = {
+    "swingup_success": "pendulum axes 8, 9 within upright_tolerance_deg (default 2 deg, 4.30) of "
+                       "upright at the switch, and within kept_tolerance_deg from then to the end",
+    "switch_time_s": "first time the [metrics].switch signal exceeds 0.5 (start of the fade, "
+                     "4.31)",
+    "swingup_max_joint_error_deg": "max |q_d - q| per axis 1-9 before the switch (pendulum "
+                                   "axes wrapped to +-180 deg)",
+    "swingup_max_velocity_error_deg_s": "max |qd_d - qd| per axis before the switch",
+    "swingup_max_feedback_torque_nm": "max |tau - tau_d| over axes 1-7 before the switch: the "
+                                      "TVLQR's feedback share (4.8)",
+    "max_pendulum_deflection_deg": "max |q8|, |q9| (wrapped) from the switch to the end",
+    "max_robot_deflection_deg": "max |q_i(t) - q_i(0)| per robot axis 1-7 from the switch to "
+                                "the end",
+    "cartesian_max_position_error_mm": "max |e_r| (or |r - r_d|) over x, y, z from the switch "
+                                       "to the end, the fade (fade_time_s, 4.31) included: the "
+                                       "peak the plots and the CSV show (5.6)",
+    "cartesian_max_position_error_after_fade_mm": "the same from the end of the fade "
+                                                  "(switch + fade_time_s) on",
+    "cartesian_max_velocity_error_mm_s": "max |e_rd| (or |rd - rd_d|) from the switch to the "
+                                         "end, the fade included (5.7)",
+    "cartesian_max_velocity_error_after_fade_mm_s": "the same from the end of the fade on",
+    "limit_cycle_amplitude_deg": "half the peak-to-peak of q8, q9 over the last "
+                                 "limit_cycle_window_s of the run (default 3 s; only when that "
+                                 "window lies after the fade): the amplitude of the limit cycle "
+                                 "of 6.3 once it has settled (a pulse inside the window counts "
+                                 "too)",
+    "final_tool_position_error_mm": "|r(t_end) - r_ref|: how far the tool attachment point "
+                                    "ends from tool_reference (default \"initial\": r at t = 0, "
+                                    "where the robot starts before the swing-up moves it)",
+    "first_limit_violation_s": "first time an angle, velocity or torque of axes 1-7 exceeds "
+                               "its limit ([limits], Table A.1); every violation is listed in "
+                               "limit_violations",
+    "sim_seconds": "simulated time, stop_time - start_time",
+    "init_seconds": "wall time from loading the FMUs to the end of their initialization",
+    "loop_seconds": "wall time of the stepping loop alone",
+    "us_per_step": "loop_seconds / steps, in microseconds",
+    "real_time_factor": "sim_seconds / loop_seconds: simulated time per wall time of the "
+                        "stepping loop (the same figure the progress line shows)",
+}
 
 
 def wrap(a: np.ndarray) -> np.ndarray:
@@ -111,10 +158,17 @@ def limit_violations(t: np.ndarray, q, qd, tau, limits: Limits) -> list[dict]:
     return out
 
 
+def real_time_factor(sim_seconds: float, loop_seconds: float) -> float | None:
+    """The one real-time factor of the project: simulated time / wall time of the loop."""
+    return sim_seconds / loop_seconds if loop_seconds > 0 else None
+
+
 def compute_metrics(series: Mapping[str, np.ndarray], time: np.ndarray, config: Mapping,
                     limits: Limits | None = None, *, scenario: str = "", coupling: str = "",
-                    wall_seconds: float | None = None, steps: int | None = None) -> dict:
-    """The metrics dict written to metrics.json (keys: :data:`KEYS`)."""
+                    loop_seconds: float | None = None, init_seconds: float | None = None,
+                    steps: int | None = None) -> dict:
+    """The metrics dict written to metrics.json (keys: :data:`KEYS`, then ``definitions``:
+    what each means, :data:`DEFINITIONS`)."""
     limits = limits or Limits()
     notes: list[str] = []
     t = np.asarray(time, dtype=float)
@@ -122,15 +176,20 @@ def compute_metrics(series: Mapping[str, np.ndarray], time: np.ndarray, config: 
     m["scenario"], m["coupling"] = scenario, coupling or None
     m["notes"] = notes
     m["limit_violations"] = []
+    m["definitions"] = dict(DEFINITIONS)
+    if init_seconds is not None:
+        m["init_seconds"] = _round(init_seconds, 4)
     if t.size == 0:
         notes.append("no samples recorded")
         return m
     sim = float(t[-1] - t[0])
     m["sim_seconds"] = _round(sim)
     m["steps"] = steps
-    if wall_seconds is not None:
-        m["wall_seconds"] = _round(wall_seconds, 4)
-        m["real_time_factor"] = _round(sim / wall_seconds, 4) if wall_seconds > 0 else None
+    if loop_seconds is not None:
+        m["loop_seconds"] = _round(loop_seconds, 4)
+        m["real_time_factor"] = _round(real_time_factor(sim, loop_seconds), 4)
+        if steps:
+            m["us_per_step"] = _round(loop_seconds / steps * 1e6, 4)
     from .scenario import METRIC_SIGNALS
 
     if not any(k in config for k in METRIC_SIGNALS):
@@ -212,44 +271,15 @@ def compute_metrics(series: Mapping[str, np.ndarray], time: np.ndarray, config: 
     elif q is not None:
         notes.append("max_pendulum_deflection_deg: no switch to the stabilizer")
     r = S.get("r", "tool metrics")
-    cart = t >= t_switch + fade if t_switch is not None else None
-    if cart is not None and config.get("e_r"):
-        # the Cartesian controller's own errors (5.6), (5.7)
-        for key, out in (("e_r", "cartesian_max_position_error"),
-                         ("e_rd", "cartesian_max_velocity_error")):
-            unit = "_mm" if key == "e_r" else "_mm_s"
-            if not config.get(key):
-                continue
-            e = S.get(key, out + unit)
-            if e is not None and cart.any():
-                e = np.nanmax(np.abs(e[cart]), axis=0) * 1e3
-                m[out + "_per_axis" + unit] = _round(e)
-                m[out + unit] = _round(np.max(e))
-    if t_switch is not None and r is not None and config.get("r_d") and \
-            m["cartesian_max_position_error_mm"] is None:
-        r_d = S.get("r_d", "cartesian_max_position_error_mm")
-        if r_d is not None and cart.any():
-            e = np.nanmax(np.abs(r[cart] - r_d[cart]), axis=0) * 1e3
-            m["cartesian_max_position_error_per_axis_mm"] = _round(e)
-            m["cartesian_max_position_error_mm"] = _round(np.max(e))
-    if t_switch is not None and r is not None and config.get("rd_d") and \
-            m["cartesian_max_velocity_error_mm_s"] is None:
-        rd_d = S.get("rd_d", "cartesian_max_velocity_error_mm_s")
-        if config.get("rd"):
-            rd = S.get("rd", "cartesian_max_velocity_error_mm_s")
-        elif t.size >= 3:
-            rd = np.gradient(r, t, axis=0)
-            notes.append("cartesian_max_velocity_error_mm_s: tool velocity from finite "
-                         "differences of the recorded r (no [metrics].rd signal)")
-        else:
-            rd = None
-        if rd is not None and rd_d is not None and cart.any():
-            e = np.nanmax(np.abs(rd[cart] - rd_d[cart]), axis=0) * 1e3
-            m["cartesian_max_velocity_error_per_axis_mm_s"] = _round(e)
-            m["cartesian_max_velocity_error_mm_s"] = _round(np.max(e))
-    if t_switch is not None and m["cartesian_max_position_error_mm"] is None and \
-            not config.get("r_d") and not config.get("e_r"):
-        notes.append("cartesian errors: no [metrics].r_d or e_r signal in the scenario")
+    if t_switch is not None:
+        st = t >= t_switch
+        after = t >= t_switch + fade
+        _cartesian_errors(m, S, config, t, r, st, after, notes)
+        if m["cartesian_max_position_error_mm"] is None and not config.get("r_d") and \
+                not config.get("e_r"):
+            notes.append("cartesian errors: no [metrics].r_d or e_r signal in the scenario")
+        if q is not None and q.shape[1] >= 9:
+            _limit_cycle(m, config, t, q, t_switch + fade, notes)
     if r is not None:
         ref = config.get("tool_reference", "initial")
         if ref == "initial":
@@ -272,6 +302,59 @@ def compute_metrics(series: Mapping[str, np.ndarray], time: np.ndarray, config: 
     return m
 
 
+def _peaks(e: np.ndarray, st: np.ndarray, after: np.ndarray):
+    """(per-axis peak from the switch, overall peak, overall peak after the fade) in mm."""
+    per_axis = np.nanmax(np.abs(e[st]), axis=0) * 1e3
+    post = float(np.nanmax(np.abs(e[after])) * 1e3) if after.any() else None
+    return per_axis, float(np.max(per_axis)), post
+
+
+def _cartesian_errors(m, S, config, t, r, st, after, notes) -> None:
+    """Position and velocity errors of the inner loop: the controller's own (5.6, 5.7) when
+    the scenario names them (e_r, e_rd), else r - r_d and rd - rd_d."""
+    if not st.any():
+        return
+    for sig, name, unit in (("e_r", "cartesian_max_position_error", "_mm"),
+                            ("e_rd", "cartesian_max_velocity_error", "_mm_s")):
+        e = None
+        if config.get(sig):
+            e = S.get(sig, name + unit)
+        elif sig == "e_r" and r is not None and config.get("r_d"):
+            r_d = S.get("r_d", name + unit)
+            e = None if r_d is None else r - r_d
+        elif sig == "e_rd" and r is not None and config.get("rd_d"):
+            rd_d = S.get("rd_d", name + unit)
+            if config.get("rd"):
+                rd = S.get("rd", name + unit)
+            elif t.size >= 3:
+                rd = np.gradient(r, t, axis=0)
+                notes.append("cartesian_max_velocity_error_mm_s: tool velocity from finite "
+                             "differences of the recorded r (no [metrics].rd signal)")
+            else:
+                rd = None
+            e = None if rd is None or rd_d is None else rd - rd_d
+        if e is None:
+            continue
+        per_axis, peak, post = _peaks(e, st, after)
+        m[name + "_per_axis" + unit] = _round(per_axis)
+        m[name + unit] = _round(peak)
+        m[name + "_after_fade" + unit] = _round(post)
+
+
+def _limit_cycle(m, config, t, q, t_settled, notes) -> None:
+    """Half peak-to-peak of q8, q9 over the last ``limit_cycle_window_s`` of the run."""
+    window = float(config.get("limit_cycle_window_s", LIMIT_CYCLE_WINDOW_S))
+    t0 = t[-1] - window
+    if t0 < t_settled - 1e-12:
+        notes.append(f"limit_cycle_amplitude_deg: the last {window:g} s start before the end "
+                     "of the fade")
+        return
+    w = t >= t0 - 1e-12
+    pend = np.unwrap(q[w, 7:9], axis=0) * DEG
+    m["limit_cycle_amplitude_deg"] = _round(np.ptp(pend, axis=0) / 2)
+    m["limit_cycle_window_s"] = _round(window)
+
+
 # ------------------------------------------------------------------ comparison table
 
 
@@ -283,12 +366,14 @@ COMPARE_ROWS = [
     ("max_pendulum_deflection_deg", "max pendulum deflection [deg]"),
     ("max_robot_deflection_deg", "max robot deflection [deg]"),
     ("cartesian_max_position_error_mm", "Cartesian position error [mm]"),
+    ("cartesian_max_position_error_after_fade_mm", "  after the fade [mm]"),
     ("cartesian_max_velocity_error_mm_s", "Cartesian velocity error [mm/s]"),
-    ("final_tool_position_error_mm", "final tool position error [mm]"),
+    ("cartesian_max_velocity_error_after_fade_mm_s", "  after the fade [mm/s]"),
+    ("limit_cycle_amplitude_deg", "pendulum amplitude, end of run [deg]"),
+    ("final_tool_position_error_mm", "tool end distance from r_ref [mm]"),
     ("first_limit_violation_s", "first limit violation [s]"),
     ("real_time_factor", "real-time factor"),
 ]
-
 
 def _cell(v) -> str:
     if v is None:
@@ -306,8 +391,9 @@ def _cell(v) -> str:
     return str(v)
 
 
-def format_table(metrics: Sequence[dict], names: Sequence[str] | None = None) -> str:
-    """Metrics side by side: one column per run."""
+def format_table(metrics: Sequence[dict], names: Sequence[str] | None = None, *,
+                 legend: bool = True) -> str:
+    """Metrics side by side: one column per run, then (``legend``) what each row means."""
     names = list(names or [m.get("scenario") or f"run {i + 1}" for i, m in enumerate(metrics)])
     rows = [("metric", names)]
     for key, label in COMPARE_ROWS:
@@ -319,4 +405,13 @@ def format_table(metrics: Sequence[dict], names: Sequence[str] | None = None) ->
         lines.append("  ".join([label.ljust(w0)] + [c.rjust(w) for c, w in zip(cells, widths)]))
         if i == 0:
             lines.append("  ".join(["-" * w0] + ["-" * w for w in widths]))
+    if legend:
+        lines.append("")
+        lines.append("legend (also in metrics.json, \"definitions\"):")
+        parent = ""
+        for key, label in COMPARE_ROWS:
+            if not label.startswith(" "):
+                parent = label.split(" [")[0]
+            shown = f"{parent}, {label.strip()}" if label.startswith(" ") else label
+            lines.append(f"  {shown.split(' [')[0]}: {DEFINITIONS[key]}")
     return "\n".join(lines)

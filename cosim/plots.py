@@ -2,35 +2,54 @@
 
 - ``states.png``: q, qd, tau scaled by the vectors of (3.23) (q by [q_l,r, 360 deg, 360 deg],
   qd by [qd_l,r, 720 deg/s, 720 deg/s], tau by M_l,r of Table A.1); actual solid, desired
-  thin dashed (Figs 5.1, 5.2, 5.4, 5.6);
-- ``errors.png``: e_q = q_d - q [deg], e_qd [deg/s], delta u = u - u_d [Nm] (Figs 5.3, 5.5);
+  thin dashed (Figs 5.1, 5.2, 5.4, 5.6); a diverging run is clipped at +-1.5 (annotated);
+- ``pendulum.png``: the pendulum angles q8, q9 in degrees (0 = upright), the whole run and,
+  after the switch, zoomed with the limit-cycle amplitude (6.3);
+- ``errors.png``: e_q = q_d - q [deg], e_qd [deg/s], delta u = u - u_d [Nm] (Figs 5.3, 5.5),
+  clipped at the ranges of Table A.1 when the run diverges (annotated with the true peak);
 - ``tool.png``: the tool attachment point r [m], desired dashed (Fig 5.8);
-- ``cartesian_errors.png``: r - r_d [mm] and rd - rd_d [mm/s] (Fig 5.7).
+- ``cartesian_errors.png``: r - r_d [mm] and rd - rd_d [mm/s] (Fig 5.7);
+- ``recorded.png``: when the scenario's ``[metrics]`` names none of q, qd, tau, r: the
+  recorded variables, grouped by name, with their units.
 
-A plot whose signals are missing is skipped; :func:`write_plots` returns the files written.
+Every time plot marks the switch (dotted, labelled), the disturbance pulses (shaded, from
+any recorded ``F_ext`` variable) and the first limit violation (red, labelled). Lines are
+decimated for display (min and max per pixel column, so peaks survive) to keep plotting
+fast; the CSV holds every sample. A plot whose signals are missing is skipped;
+:func:`write_plots` returns the files written.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .limits import Limits
-from .metrics import DEG, joint_error
+from .metrics import DEG, joint_error, wrap
+
+CLIP = 1.5          # scaled plots: y range when a signal leaves it (beyond the limits of Table A.1)
+MAX_POINTS = 1600   # points per line on screen: about two per pixel column of an 8-inch figure
+DPI = 100
+AXIS_LABELS = [str(i) for i in range(1, 8)] + ["8 (pend.)", "9 (pend.)"]
+MAX_RECORDED_PANELS = 6
 
 
-CLIP = 1.5  # scaled plots: y range when a signal leaves it (beyond the limits of Table A.1)
+class _NoPyplot:
+    """Figures without pyplot (about 0.3 s less to import; no global figure registry)."""
+
+    @staticmethod
+    def subplots(*args, figsize=None, **kw):
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize)
+        return fig, fig.subplots(*args, **kw)
 
 
 def _mpl():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return _NoPyplot
 
 
 def _sig(series, config, key):
@@ -43,42 +62,132 @@ def _sig(series, config, key):
     return np.column_stack(cols)
 
 
-def _mark(ax, t_switch, events=()):
-    if t_switch is not None:
-        ax.axvline(t_switch, color="0.5", lw=0.8, ls=":")
-    for te in events:
-        ax.axvline(te, color="0.7", lw=0.6, ls="--")
+def decimate(t: np.ndarray, y: np.ndarray, n: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most about ``n`` points per column: the min and the max of each bucket of samples
+    (so a 50 ms pulse or a single-sample spike still shows); short series unchanged."""
+    y2 = y if y.ndim == 2 else y[:, None]
+    k = int(np.ceil(2 * t.size / n))
+    if k <= 2:
+        return t, y
+    m = t.size // k
+    head = y2[: m * k].reshape(m, k, -1)
+    lo, hi = np.nanmin(head, axis=1), np.nanmax(head, axis=1)
+    tb = t[: m * k].reshape(m, k)
+    td = np.column_stack([tb[:, 0], tb[:, k // 2]]).ravel()
+    yd = np.stack([lo, hi], axis=1).reshape(2 * m, -1)
+    if m * k < t.size:  # the tail, and always the last sample
+        td = np.concatenate([td, t[m * k:]])
+        yd = np.concatenate([yd, y2[m * k:]])
+    return td, (yd if y.ndim == 2 else yd[:, 0])
+
+
+class _Events:
+    """What every time plot marks: switch, disturbance pulses, first limit violation."""
+
+    def __init__(self, t, series, metrics: Mapping | None):
+        metrics = metrics or {}
+        self.t_switch = metrics.get("switch_time_s")
+        viol = metrics.get("limit_violations") or []
+        self.violation = viol[0] if viol else None
+        self.pulses = _pulses(t, series)
+
+    def mark(self, ax, *, label: bool) -> None:
+        import matplotlib.transforms as mt
+
+        top = mt.blended_transform_factory(ax.transData, ax.transAxes)
+        for a, b in self.pulses:
+            ax.axvspan(a, b, color="C3", alpha=0.15, lw=0)
+        if self.t_switch is not None:
+            ax.axvline(self.t_switch, color="0.35", lw=0.9, ls=":")
+        if self.violation is not None:
+            ax.axvline(self.violation["time_s"], color="red", lw=0.9)
+        if not label:
+            return
+        kw = dict(transform=top, fontsize=7, va="top", clip_on=True)
+        for i, (a, _) in enumerate(self.pulses):
+            ax.text(a, 0.98, " pulse" if i == 0 else "", color="C3", **kw)
+        if self.t_switch is not None:
+            ax.text(self.t_switch, 0.98, f" switch {self.t_switch:.3g} s", color="0.25", **kw)
+        if self.violation is not None:
+            v = self.violation
+            ax.text(v["time_s"], 0.86, f" first limit violation: axis {v['axis']} {v['kind']} "
+                    f"at {v['time_s']:.3g} s", color="red", **kw)
+
+
+def _pulses(t, series) -> list[tuple[float, float]]:
+    """Intervals where a recorded disturbance force (``*.F_ext[k]``) is not zero."""
+    cols = [v for k, v in series.items() if re.search(r"(^|\.)F_ext(\[\d+\])?$", k)]
+    if not cols or t.size < 2:
+        return []
+    on = np.any(np.abs(np.column_stack(cols)) > 0, axis=1)
+    edges = np.flatnonzero(np.diff(on.astype(np.int8)))
+    starts = list(edges[on[edges + 1]] + 1) + ([0] if on[0] else [])
+    out = []
+    for s in sorted(starts):
+        off = np.flatnonzero(~on[s:])
+        e = s + (off[0] if off.size else on.size - s)
+        out.append((float(t[s]), float(t[min(e, t.size - 1)])))
+    return out
 
 
 def _lines(ax, t, y, desired=None, labels=None):
-    colors = [f"C{i}" for i in range(10)]
+    td, yd = decimate(t, y)
+    if desired is not None:
+        _, dd = decimate(t, desired)
     for i in range(y.shape[1]):
-        c = colors[i % 10]
-        ax.plot(t, y[:, i], color=c, lw=1.1, label=labels[i] if labels else None)
+        c = f"C{i % 10}"
+        ax.plot(td, yd[:, i], color=c, lw=1.0, label=labels[i] if labels else None)
         if desired is not None:
-            ax.plot(t, desired[:, i], color=c, lw=0.6, ls="--")
+            ax.plot(td, dd[:, i], color=c, lw=0.6, ls="--")
+
+
+def _clip(ax, y, bound: float, unit: str, t=None) -> None:
+    """Keep the y range at +-bound when the data leave it (a diverged run), and say so."""
+    peak = float(np.nanmax(np.abs(y))) if np.isfinite(y).any() else 0.0
+    if peak > bound:
+        ax.set_ylim(-bound, bound)
+        where = ""
+        if t is not None:
+            j = int(np.nanargmax(np.nanmax(np.abs(y), axis=1)))
+            where = f" at {t[j]:.3g} s"
+        ax.text(0.01, 0.03, f"clipped at +-{bound:g}{unit}; peak {peak:.4g}{unit}{where}",
+                transform=ax.transAxes, fontsize=7, color="0.3")
+
+
+def _figure(plt, n: int, height: float = 2.3, sharex: bool = True):
+    fig, axes = plt.subplots(n, 1, figsize=(8, 0.6 + height * n), sharex=sharex, squeeze=False)
+    return fig, list(axes[:, 0])
 
 
 def _save(fig, path: Path) -> Path:
     """Label the time axis, lay out, write atomically (temp file + rename), close."""
     fig.axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.93, bottom=0.1 / len(fig.axes) ** 0.5,
+                        hspace=0.12)
     tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=DPI)  # a Figure without pyplot renders with Agg for PNG
     tmp.replace(path)
-    _mpl().close(fig)
     return path
 
 
 def write_plots(out: Path, t: np.ndarray, series: Mapping[str, np.ndarray], config: Mapping,
-                limits: Limits, *, title: str = "", t_switch: float | None = None) -> list[Path]:
+                limits: Limits, *, title: str = "", metrics: Mapping | None = None,
+                t_switch: float | None = None,
+                recorded_units: Mapping[str, str] | None = None) -> list[Path]:
+    """Write the plots of one run into ``out``; ``metrics`` (from :mod:`cosim.metrics`)
+    supplies the switch time and the limit violations to mark (``t_switch`` alone also
+    works); ``recorded_units`` label the plot of the recorded variables."""
     if t.size < 2:
         return []
+    metrics = dict(metrics or {})
+    if t_switch is not None:
+        metrics.setdefault("switch_time_s", t_switch)
+    t_switch = metrics.get("switch_time_s")
     plt = _mpl()
+    ev = _Events(t, series, metrics)
     written: list[Path] = []
     q, qd, tau = (_sig(series, config, k) for k in ("q", "qd", "tau"))
     q_d, qd_d, tau_d = (_sig(series, config, k) for k in ("q_d", "qd_d", "tau_d"))
-    axis9 = [str(i) for i in range(1, 10)]
 
     # ---- states scaled by (3.23)
     panels = []
@@ -92,58 +201,89 @@ def write_plots(out: Path, t: np.ndarray, series: Mapping[str, np.ndarray], conf
         s = np.array(limits.tau_nm[: tau.shape[1]])
         panels.append((r"$\tau_i / M_{s,s,i}$", tau / s, None if tau_d is None else tau_d / s))
     if panels:
-        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), sharex=True,
-                                 squeeze=False)
-        for ax, (label, y, yd) in zip(axes[:, 0], panels):
-            _lines(ax, t, y, yd, axis9)
+        fig, axes = _figure(plt, len(panels))
+        for i, (ax, (label, y, yd)) in enumerate(zip(axes, panels)):
+            _lines(ax, t, y, yd, AXIS_LABELS)
             ax.axhline(1, color="0.8", lw=0.6)
             ax.axhline(-1, color="0.8", lw=0.6)
-            if np.nanmax(np.abs(y)) > CLIP:  # diverged (Fig 5.1): keep the limits readable
-                ax.set_ylim(-CLIP, CLIP)
-                ax.text(0.01, 0.03, f"clipped at +-{CLIP:g}", transform=ax.transAxes, fontsize=7,
-                        color="0.4")
+            _clip(ax, y, CLIP, "", t)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-            _mark(ax, t_switch)
-        axes[0, 0].legend(ncol=9, fontsize=7, loc="upper right", title="axis", title_fontsize=7)
-        axes[0, 0].set_title(f"{title}: states and inputs scaled by (3.23); desired dashed")
+            ev.mark(ax, label=i == 0)
+        axes[0].legend(ncol=9, fontsize=6, loc="lower right", title="axis (8, 9: pendulum)",
+                       title_fontsize=6)
+        axes[0].set_title(f"{title}: states and inputs scaled by (3.23), limits at +-1; "
+                          "desired dashed", fontsize=9)
         written.append(_save(fig, out / "states.png"))
+
+    # ---- the pendulum in degrees: the limit cycle of 6.3 is a few degrees
+    if q is not None and q.shape[1] >= 9:
+        pend = wrap(q[:, 7:9]) * DEG
+        settled = t >= t_switch if t_switch is not None else None
+        n = 2 if settled is not None and settled.sum() >= 2 else 1
+        fig, axes = _figure(plt, n, 2.4, sharex=False)  # the zoom has its own time range
+        _lines(axes[0], t, pend, None, AXIS_LABELS[7:])
+        axes[0].set_ylabel("q8, q9 [deg]\n(0 = upright)")
+        axes[0].set_title(f"{title}: pendulum angles (axes 8, 9)", fontsize=9)
+        if n == 2:
+            ts, ps = t[settled], pend[settled]
+            ax = axes[1]
+            _lines(ax, ts, ps, None, AXIS_LABELS[7:])
+            ax.set_ylabel("after the switch [deg]")
+            amp = metrics.get("limit_cycle_amplitude_deg")
+            if amp:
+                w = metrics.get("limit_cycle_window_s")
+                ax.text(0.01, 0.03, f"limit-cycle amplitude (last {w:g} s): q8 {amp[0]:.3g} deg, "
+                        f"q9 {amp[1]:.3g} deg", transform=ax.transAxes, fontsize=7, color="0.2")
+            ev.mark(ax, label=False)
+            ax.set_xlim(ts[0], ts[-1])
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        ev.mark(axes[0], label=True)
+        axes[0].legend(fontsize=7, loc="upper right", title="axis", title_fontsize=7)
+        written.append(_save(fig, out / "pendulum.png"))
 
     # ---- errors of the swing-up (Figs 5.3, 5.5): up to 1 s after the switch
     panels = []
     su = t <= t_switch + 1.0 if t_switch is not None else np.ones_like(t, dtype=bool)
     te = t[su]
+    qd_max = max(limits.qd_deg_s) if limits.qd_deg_s else 180.0
+    tau_max = max(limits.tau_nm) if limits.tau_nm else 200.0
     if q is not None and q_d is not None:
-        panels.append((r"$e_{q}$ [deg]", joint_error(q_d[su], q[su]) * DEG))
+        panels.append((r"$e_{q}$ [deg]", joint_error(q_d[su], q[su]) * DEG, 180.0, " deg"))
     if qd is not None and qd_d is not None:
-        panels.append((r"$e_{\dot q}$ [deg/s]", (qd_d[su] - qd[su]) * DEG))
+        panels.append((r"$e_{\dot q}$ [deg/s]", (qd_d[su] - qd[su]) * DEG, qd_max, " deg/s"))
     if tau is not None and tau_d is not None:
-        panels.append((r"$\Delta u = u - u_d$ [Nm]", tau[su] - tau_d[su]))
+        panels.append((r"$\Delta u = u - u_d$ [Nm]", tau[su] - tau_d[su], tau_max, " Nm"))
     if panels and te.size >= 2:
-        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), sharex=True,
-                                 squeeze=False)
-        for ax, (label, y) in zip(axes[:, 0], panels):
-            _lines(ax, te, y, None, axis9)
+        fig, axes = _figure(plt, len(panels))
+        for i, (ax, (label, y, bound, unit)) in enumerate(zip(axes, panels)):
+            _lines(ax, te, y, None, AXIS_LABELS)
+            _clip(ax, y, bound, unit, te)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-            _mark(ax, t_switch)
-        axes[0, 0].legend(ncol=9, fontsize=7, loc="upper right", title="axis", title_fontsize=7)
-        axes[0, 0].set_title(f"{title}: errors with respect to the swing-up trajectory")
+            ev.mark(ax, label=i == 0)
+        axes[0].legend(ncol=9, fontsize=6, loc="lower right", title="axis (8, 9: pendulum)",
+                       title_fontsize=6)
+        axes[0].set_title(f"{title}: errors with respect to the swing-up trajectory", fontsize=9)
         written.append(_save(fig, out / "errors.png"))
 
     # ---- tool attachment point
     r, r_d, rd, rd_d = (_sig(series, config, k) for k in ("r", "r_d", "rd", "rd_d"))
     if r is not None:
-        fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+        fig, axes = _figure(plt, 3, 1.8)
+        td, rr = decimate(t, r)
+        rdd = decimate(t, r_d)[1] if r_d is not None else None
         for i, ax in enumerate(axes):
-            ax.plot(t, r[:, i], color=f"C{i}", lw=1.1)
-            if r_d is not None:
-                ax.plot(t, r_d[:, i], color=f"C{i}", lw=0.6, ls="--")
+            ax.plot(td, rr[:, i], color=f"C{i}", lw=1.0)
+            if rdd is not None:
+                ax.plot(td, rdd[:, i], color=f"C{i}", lw=0.6, ls="--")
             ax.axhline(r[0, i], color="0.6", lw=0.6, ls=":")
             ax.set_ylabel(f"$r_{'xyz'[i]}$ [m]")
             ax.grid(alpha=0.3)
-            _mark(ax, t_switch)
-        axes[0].set_title(f"{title}: tool attachment point (dotted: r at t = 0)")
+            ev.mark(ax, label=i == 0)
+        axes[0].set_title(f"{title}: tool attachment point (dashed: desired; dotted: r at t = 0)",
+                          fontsize=9)
         written.append(_save(fig, out / "tool.png"))
 
     # ---- Cartesian errors of the inner loop: the controller's own (5.6, 5.7) or r - r_d
@@ -163,13 +303,48 @@ def write_plots(out: Path, t: np.ndarray, series: Mapping[str, np.ndarray], conf
     if panels:
         mask = t >= t_switch if t_switch is not None else np.ones_like(t, dtype=bool)
         if mask.sum() >= 2:
-            fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.8 * len(panels)),
-                                     sharex=True, squeeze=False)
-            for ax, (label, y) in zip(axes[:, 0], panels):
+            fig, axes = _figure(plt, len(panels), 2.5)
+            for i, (ax, (label, y)) in enumerate(zip(axes, panels)):
                 _lines(ax, t[mask], y[mask], None, ["x", "y", "z"])
                 ax.set_ylabel(label)
                 ax.grid(alpha=0.3)
-            axes[0, 0].legend(ncol=3, fontsize=7, loc="upper right")
-            axes[0, 0].set_title(f"{title}: Cartesian errors (stabilization phase)")
+                ev.mark(ax, label=i == 0)
+            axes[0].legend(ncol=3, fontsize=7, loc="lower right")
+            axes[0].set_title(f"{title}: Cartesian errors (stabilization phase, fade included)",
+                              fontsize=9)
             written.append(_save(fig, out / "cartesian_errors.png"))
+
+    # ---- no thesis signals named: plot what was recorded
+    if q is None and qd is None and tau is None and r is None:
+        p = _recorded_plot(plt, out, t, series, recorded_units or {}, title, ev)
+        if p is not None:
+            written.append(p)
     return written
+
+
+def _recorded_plot(plt, out: Path, t, series, units, title, ev) -> Path | None:
+    """The recorded variables, one panel per name (``plant.q[1..9]`` together)."""
+    groups: dict[str, list[str]] = {}
+    for name, v in series.items():
+        if np.asarray(v).shape != t.shape:
+            continue
+        groups.setdefault(re.sub(r"\[\d+\]$", "", name), []).append(name)
+    if not groups:
+        return None
+    keys = list(groups)
+    shown, hidden = keys[:MAX_RECORDED_PANELS], keys[MAX_RECORDED_PANELS:]
+    fig, axes = _figure(plt, len(shown), 1.7)
+    for i, (ax, base) in enumerate(zip(axes, shown)):
+        names = groups[base]
+        y = np.column_stack([np.asarray(series[n], dtype=float) for n in names])
+        labels = [n[len(base):] or base.rsplit(".", 1)[-1] for n in names]
+        _lines(ax, t, y, None, labels)
+        unit = units.get(names[0]) or "-"
+        ax.set_ylabel(f"{base}\n[{unit}]", fontsize=8)
+        ax.grid(alpha=0.3)
+        if 1 < len(names) <= 10:
+            ax.legend(ncol=len(names), fontsize=6, loc="upper right")
+        ev.mark(ax, label=i == 0)
+    more = f" (+{len(hidden)} more in timeseries.csv)" if hidden else ""
+    axes[0].set_title(f"{title}: recorded variables{more}", fontsize=9)
+    return _save(fig, out / "recorded.png")

@@ -12,21 +12,31 @@ order, versions), ``timeseries.csv`` (header ``name [unit]``), ``metrics.json``,
 plots of :mod:`cosim.plots` and ``fmu_log.txt`` when an FMU logged something.
 
 Folders appear atomically: everything is written into a hidden sibling folder that is
-renamed at the end. A run that fails after the FMUs were opened leaves a folder with an
-``INCOMPLETE`` file (the error), the data recorded so far as ``timeseries.partial.csv``
-and no ``metrics.json``; a scenario that does not load leaves nothing.
+renamed at the end. A run that fails or is interrupted (Ctrl-C) after the FMUs were opened
+leaves a folder with an ``INCOMPLETE`` file (why, and how far it got), the data recorded so
+far as ``timeseries.csv`` and no ``metrics.json``, published by the same rename; a scenario
+that does not load leaves nothing. No temporary name survives either way.
+
+An existing non-empty ``out_dir`` is never overwritten unless ``force=True`` (and then only
+a cosim results folder). While a run writes ``out_dir`` it holds an exclusive lock
+(``fcntl.flock`` on the hidden sibling ``.<name>.lock``), so two concurrent runs cannot both
+succeed into one folder: the second is refused at once. Default folder names
+(``results/<name>-<time>``) are claimed the same way and never collide.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import os
 import platform
 import shutil
+import signal
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -109,26 +119,119 @@ def _dump(obj) -> str:
     return json.dumps(obj, indent=1, default=_json_default, allow_nan=False) + "\n"
 
 
+class OutDirError(OSError):
+    """The results folder cannot be written (exists, is locked by another run, or cannot be
+    created); the message names the folder given, never a temporary name."""
+
+
+class OutDirExists(OutDirError, FileExistsError):
+    """``out_dir`` holds something that must not be replaced."""
+
+
+class CouplingRefused(ValueError):
+    """Jacobi coupling asked for where it delays a feedback loop (see :mod:`cosim.coupling`)."""
+
+    def __init__(self, message: str, file: str, loop):
+        super().__init__(message)
+        self.file, self.key, self.loop = file, "coupling", loop
+
+
+class IncompleteResultsError(ValueError):
+    """A results folder marked INCOMPLETE has no metrics (e.g. given to compare)."""
+
+
 def _is_results_dir(p: Path) -> bool:
     return any((p / m).exists() for m in RESULT_MARKERS)
 
 
-def _check_target(out_dir: Path) -> None:
-    if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir())
-                                                      and not _is_results_dir(out_dir))):
-        raise FileExistsError(f"{out_dir} exists and is not a cosim results folder; "
-                              "choose another --out or remove it")
+def _make_parent(out_dir: Path) -> None:
+    """Create the folder ``out_dir`` goes into, with errors about ``out_dir``."""
+    for a in [out_dir.parent, *out_dir.parent.parents]:
+        if a.exists():
+            if not a.is_dir():
+                raise OutDirError(f"cannot create results folder {out_dir}: {a} is a file, "
+                                  "not a folder")
+            break
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutDirError(f"cannot create results folder {out_dir}: {e.strerror}") from None
+
+
+def _check_target(out_dir: Path, force: bool = False) -> None:
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise OutDirExists(f"{out_dir} exists and is a file; choose another --out")
+    if not any(out_dir.iterdir()):
+        return
+    if not _is_results_dir(out_dir):
+        raise OutDirExists(f"{out_dir} exists and is not a cosim results folder; "
+                          "choose another --out or remove it")
+    if not force:
+        raise OutDirExists(f"{out_dir} already holds the results of an earlier run; pass "
+                          "--force to replace them, or choose another --out")
+
+
+@contextmanager
+def _claim(out_dir: Path, *, wait: bool = False):
+    """Hold the exclusive lock of ``out_dir`` (the hidden sibling ``.<name>.lock``) while the
+    run writes it. Yields True, or False when another process holds it and ``wait`` is false.
+    The lock file is removed on release; a process that locked a removed file retries."""
+    lock = out_dir.with_name(f".{out_dir.name}.lock")
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise OutDirError(f"cannot create results folder {out_dir}: {e.strerror}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            os.close(fd)
+            yield False
+            return
+        try:
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed it while we waited: lock the new one
+    try:
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield True
+    finally:
+        try:
+            os.unlink(lock)
+        finally:
+            os.close(fd)
 
 
 def _publish(tmp: Path, out_dir: Path) -> None:
-    """Rename ``tmp`` to ``out_dir``, replacing an earlier results folder there."""
+    """Rename ``tmp`` to ``out_dir`` (held under :func:`_claim`), replacing an earlier results
+    folder there (checked by :func:`_check_target`)."""
     old = None
-    if out_dir.exists():
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
         old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}-{time.time_ns()}")
         os.replace(out_dir, old)
-    os.replace(tmp, out_dir)
+    os.replace(tmp, out_dir)  # an empty folder there is replaced too
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+@contextmanager
+def _no_interrupt():
+    """Ignore Ctrl-C while a folder is being finished, so a second one cannot leave half of
+    it (only possible in the main thread; elsewhere this does nothing)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _versions() -> dict:
@@ -156,29 +259,110 @@ def _log_text(res: SimulationResult | None) -> str:
 
 def default_out_dir(scenario: Scenario, coupling: str | None = None,
                     root: str | Path = "results") -> Path:
+    """``<root>/<name>[-<coupling>]-<time>``, with ``-2``, ``-3``, ... when taken (the run
+    claims the name under its lock, so concurrent runs in the same second differ too)."""
+    return next(_default_names(scenario, coupling, root))
+
+
+def _default_names(scenario: Scenario, coupling: str | None, root: str | Path):
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     tag = f"-{coupling}" if coupling and coupling != scenario.coupling else ""
     base = Path(root) / f"{scenario.name}{tag}-{stamp}"
     p, i = base, 1
-    while p.exists():
+    while True:
+        if not p.exists():
+            yield p
         i += 1
         p = base.with_name(f"{base.name}-{i}")
-    return p
+
+
+@contextmanager
+def _claimed_out_dir(out_dir: str | Path | None, scenario: Scenario, coupling: str | None,
+                     results_root: str | Path, force: bool):
+    """The results folder, locked for this run and checked writable (see the module doc)."""
+    if out_dir is not None:
+        out = Path(out_dir)
+        _make_parent(out)
+        with _claim(out) as ok:
+            if not ok:
+                raise OutDirError(f"{out} is being written by another cosim run right now; "
+                                  "choose another --out")
+            _check_target(out, force)
+            yield out
+        return
+    for out in _default_names(scenario, coupling, results_root):
+        _make_parent(out)
+        with _claim(out) as ok:
+            if ok and not out.exists():
+                yield out
+                return
+
+
+def _refuse_jacobi(resolved, *, from_override: bool) -> None:
+    from .coupling import worst_jacobi_loop
+
+    loop = worst_jacobi_loop(resolved)
+    if loop is None:
+        return
+    s = resolved.scenario
+    asked = "--coupling jacobi" if from_override else f'coupling = "jacobi" in {s.source}'
+    raise CouplingRefused(
+        f"{asked} refused: {loop.describe(s.step_size)}. The thesis controllers are designed "
+        "for the undelayed loop and the run would diverge (with gauss-seidel the exchange "
+        "follows the connection graph and adds no delay). Use gauss-seidel, or pass "
+        "--allow-jacobi-delay to run it anyway.", str(s.source), loop)
+
+
+def _incomplete_text(e: BaseException, partial: SimulationResult | None, stop: float) -> str:
+    now = datetime.now().isoformat(timespec="seconds")
+    reached = (f"simulated up to t = {partial.time[-1]:.6g} s of {stop:.6g} s; the data so far "
+               "is in timeseries.csv" if partial is not None and partial.time.size
+               else "nothing was simulated")
+    if isinstance(e, KeyboardInterrupt):
+        return f"run interrupted (Ctrl-C) at {now}; {reached}\n"
+    return (f"run failed at {now}; {reached}\n\n{e}\n\n"
+            + "".join(traceback.format_exception(e)))
+
+
+def _finish_incomplete(tmp: Path, out: Path, e: BaseException, partial, stop: float) -> bool:
+    """Turn the temporary folder into an INCOMPLETE results folder at ``out`` (True) or
+    remove it when that is impossible (False). Runs with Ctrl-C ignored."""
+    try:
+        for f in tmp.iterdir():  # half-written files of the interrupted step
+            if ".tmp" in f.name or f.name == "metrics.json":
+                f.unlink()
+        if partial is not None and partial.time.size:
+            write_csv(tmp / "timeseries.csv", partial)
+        else:
+            (tmp / "timeseries.csv").unlink(missing_ok=True)
+        if partial is not None and partial.log:
+            _write_text(tmp / "fmu_log.txt", _log_text(partial))
+        _write_text(tmp / "INCOMPLETE", _incomplete_text(e, partial, stop))
+        _publish(tmp, out)
+        return True
+    except OSError:
+        return False
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, quiet: bool = False,
                  coupling: str | None = None, *, fmu_dir: str | Path | None = None,
                  plots: bool = True, stop_time: float | None = None,
-                 results_root: str | Path = "results", fast: bool = True) -> RunResult:
+                 results_root: str | Path = "results", fast: bool = True,
+                 force: bool = False, jacobi_delay_ok: bool = True) -> RunResult:
     """Load, check, run one scenario and write its results folder.
 
     ``path_or_name``: a TOML file or the name of a shipped scenario. ``out_dir``: the results
-    folder (default ``results/<name>-<timestamp>``; an existing results folder there is
-    replaced). ``coupling`` overrides the scenario's (``"gauss-seidel"`` or ``"jacobi"``),
-    ``fmu_dir`` its FMU folder, ``stop_time`` its stop time; ``fast=False`` runs the Python
-    reference loop instead of the C stepping kernel (same results bit for bit). Raises
-    :class:`~cosim.scenario.ScenarioError` (nothing written) or
-    :class:`~cosim.master.FmuError` (``e.out_dir`` is the folder marked INCOMPLETE).
+    folder (default ``results/<name>-<timestamp>``); an existing non-empty one is refused
+    with :class:`OutDirError` unless ``force`` (which replaces an earlier results folder,
+    never a foreign one). ``coupling`` overrides the scenario's (``"gauss-seidel"`` or
+    ``"jacobi"``), ``fmu_dir`` its FMU folder, ``stop_time`` its stop time; ``fast=False``
+    runs the Python reference loop instead of the C stepping kernel (same results bit for
+    bit). ``jacobi_delay_ok=False`` refuses Jacobi coupling where it delays a feedback loop
+    (:class:`CouplingRefused`, naming the loop; what ``cosim run`` does). Raises
+    :class:`~cosim.scenario.ScenarioError` or :class:`OutDirError` (nothing written), :class:`~cosim.master.FmuError` (``e.out_dir`` is the folder marked
+    INCOMPLETE) or ``KeyboardInterrupt`` (``e.out_dir`` likewise, when anything was run).
     """
     scenario = load_scenario(path_or_name)
     if stop_time is not None:
@@ -190,30 +374,46 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
                                  "a stop time after start_time on the communication grid")
         scenario = replace(scenario, stop_time=float(stop_time))
     resolved = resolve(scenario, fmu_dir=fmu_dir)
+    if (coupling or scenario.coupling) == "jacobi" and not jacobi_delay_ok:
+        _refuse_jacobi(resolved, from_override=coupling is not None)
     master = Master(resolved, coupling=coupling, quiet=quiet, fast=fast)  # plan errors before any file
-    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, coupling,
-                                                                   results_root)
-    _check_target(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{time.time_ns()}")
-    tmp.mkdir()
+    with _claimed_out_dir(out_dir, scenario, coupling, results_root, force) as out:
+        try:
+            tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{time.time_ns()}")
+            tmp.mkdir()
+        except OSError as e:
+            raise OutDirError(f"cannot create results folder {out}: {e.strerror}") from None
+        try:
+            return _run_into(tmp, out, scenario, resolved, master, plots)
+        except BaseException as e:
+            with _no_interrupt():
+                partial = getattr(e, "partial", None)
+                if _finish_incomplete(tmp, out, e, partial, scenario.stop_time):
+                    e.out_dir = out
+                    if not isinstance(e, (FmuError, KeyboardInterrupt)):
+                        try:
+                            e.add_note(f"incomplete results in {out}")
+                        except AttributeError:
+                            pass
+            raise
+
+
+def _run_into(tmp: Path, out: Path, scenario: Scenario, resolved, master: Master,
+              plots: bool) -> RunResult:
     files: list[Path] = []
-    res: SimulationResult | None = None
     started = datetime.now().isoformat(timespec="seconds")
+    if scenario.text:
+        files.append(_write_text(tmp / "scenario.toml", scenario.text))
+    info = resolved.to_dict()
+    info["run"] = {"coupling": master.coupling, "started": started, "exchange": master_plan(master),
+                   "versions": _versions()}
+    files.append(_write_text(tmp / "scenario.resolved.json", _dump(info)))
+    res = master.run()
     try:
-        if scenario.text:
-            files.append(_write_text(tmp / "scenario.toml", scenario.text))
-        info = resolved.to_dict()
-        info["run"] = {"coupling": master.coupling, "started": started, "exchange": master_plan(master),
-                       "versions": _versions()}
-        files.append(_write_text(tmp / "scenario.resolved.json", _dump(info)))
-        res = master.run()
         metrics = compute_metrics(res.as_dict(), res.time, scenario.metrics, scenario.limits,
                                   scenario=scenario.name, coupling=master.coupling,
-                                  wall_seconds=res.wall_seconds, steps=res.steps)
-        metrics["init_seconds"] = round(res.init_seconds, 4)
-        metrics["loop_seconds"] = round(res.loop_seconds, 4)
-        metrics["us_per_step"] = round(res.loop_seconds / max(res.steps, 1) * 1e6, 2)
+                                  loop_seconds=res.loop_seconds, init_seconds=res.init_seconds,
+                                  steps=res.steps)
         files.append(write_csv(tmp / "timeseries.csv", res))
         if res.log:
             files.append(_write_text(tmp / "fmu_log.txt", _log_text(res)))
@@ -221,31 +421,13 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
             from .plots import write_plots
 
             files += write_plots(tmp, res.time, res.as_dict(), scenario.metrics, scenario.limits,
-                                 title=scenario.name, t_switch=metrics.get("switch_time_s"))
+                                 title=scenario.name, metrics=metrics,
+                                 recorded_units=dict(zip(res.names, res.units)))
         files.append(_write_text(tmp / "metrics.json", _dump(metrics)))  # last: marks complete
-    except BaseException as e:
-        partial = getattr(e, "partial", None) or res
-        try:
-            if partial is not None and partial.time.size:
-                write_csv(tmp / "timeseries.partial.csv", partial)
-            if partial is not None and partial.log:
-                _write_text(tmp / "fmu_log.txt", _log_text(partial))
-            (tmp / "metrics.json").unlink(missing_ok=True)
-            _write_text(tmp / "INCOMPLETE",
-                        f"run failed at {datetime.now().isoformat(timespec='seconds')}\n\n{e}\n\n"
-                        + "".join(traceback.format_exception(e)))
-            _publish(tmp, out)
-            if isinstance(e, FmuError):
-                e.out_dir = out
-            else:
-                try:
-                    e.add_note(f"incomplete results in {out}")
-                except AttributeError:
-                    pass
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+        _publish(tmp, out)
+    except BaseException as e:  # after the simulation: the whole recording is kept
+        e.partial = res
         raise
-    _publish(tmp, out)
     files = [out / f.name for f in files]
     return RunResult(scenario, out, metrics, res, files)
 
@@ -272,13 +454,27 @@ def compare_metrics(names: list[str], *, quiet: bool = True, coupling: str | Non
     out = []
     for n in names:
         p = Path(n)
-        if p.is_dir() and (p / "metrics.json").is_file():
-            out.append(json.loads((p / "metrics.json").read_text()))
+        if p.is_dir():
+            out.append(read_results_metrics(p))
         else:
             r = run_scenario(n, quiet=quiet, coupling=coupling, fmu_dir=fmu_dir, plots=plots,
                              results_root=results_root)
             out.append(r.metrics)
     return out
+
+
+def read_results_metrics(folder: str | Path) -> dict:
+    """The metrics of a results folder; :class:`IncompleteResultsError` for one marked
+    INCOMPLETE (naming why), :class:`OutDirError` for a folder that is no results folder."""
+    p = Path(folder)
+    if (p / "metrics.json").is_file():
+        return json.loads((p / "metrics.json").read_text())
+    if (p / "INCOMPLETE").is_file():
+        why = (p / "INCOMPLETE").read_text().splitlines()[:1] or ["no reason recorded"]
+        raise IncompleteResultsError(f"{p} is an incomplete results folder ({why[0]}); it has "
+                                     "no metrics.json: run the scenario again")
+    raise OutDirError(f"{p} is a folder but not a cosim results folder (no metrics.json); "
+                      "give a results folder, a scenario name or a scenario file")
 
 
 def compare(names: list[str], **kw) -> str:

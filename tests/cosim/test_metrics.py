@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.limits import Limits
-from cosim.metrics import compute_metrics, format_table, wrap
+from cosim.metrics import COMPARE_ROWS, DEFINITIONS, compute_metrics, format_table, wrap
 
 DEG = math.pi / 180
 H = 1e-3
@@ -73,7 +73,7 @@ def series():
 
 def test_metrics_of_a_known_run():
     m = compute_metrics(series(), T, config(), Limits(), scenario="synthetic",
-                        coupling="gauss-seidel", wall_seconds=2.5, steps=10000)
+                        coupling="gauss-seidel", loop_seconds=2.5, init_seconds=0.5, steps=10000)
     assert m["scenario"] == "synthetic" and m["coupling"] == "gauss-seidel"
     assert m["switch_time_s"] == 3.7
     err = m["swingup_max_joint_error_deg"]
@@ -86,10 +86,13 @@ def test_metrics_of_a_known_run():
     assert m["max_pendulum_deflection_deg"] == pytest.approx([3.1, 1.0], rel=1e-6)
     robot = m["max_robot_deflection_deg"]
     assert robot[3] == pytest.approx(70.0, rel=1e-6) and max(robot[:3] + robot[4:]) < 1e-9
-    # the 1 mm bump on z at 3.75 s lies within the fade (3.7 .. 3.8 s) and is not counted
-    assert m["cartesian_max_position_error_mm"] == pytest.approx(0.08, rel=1e-6)
-    assert m["cartesian_max_position_error_per_axis_mm"][2] < 1e-6
+    # the 1 mm bump on z at 3.75 s lies within the fade (3.7 .. 3.8 s): it is the peak from
+    # the switch on (what the plot shows); after the fade the 0.08 mm bump at 5.1 s is
+    assert m["cartesian_max_position_error_mm"] == pytest.approx(1.0, rel=1e-6)
+    assert m["cartesian_max_position_error_per_axis_mm"][2] == pytest.approx(1.0, rel=1e-6)
+    assert m["cartesian_max_position_error_after_fade_mm"] == pytest.approx(0.08, rel=1e-6)
     assert m["cartesian_max_velocity_error_mm_s"] == pytest.approx(0.7, rel=1e-6)
+    assert m["cartesian_max_velocity_error_after_fade_mm_s"] == pytest.approx(0.7, rel=1e-6)
     assert m["final_tool_position_error_mm"] == pytest.approx(0.01, rel=1e-6)
     # limits: torque axis 6 from 45 b > 30, angle axis 4 from 60 + 70 b > 120
     v = m["limit_violations"]
@@ -100,7 +103,10 @@ def test_metrics_of_a_known_run():
     assert v[1]["ratio"] == pytest.approx(130 / 120, rel=1e-4)
     assert m["first_limit_violation_s"] == v[0]["time_s"]
     assert m["sim_seconds"] == 10.0 and m["steps"] == 10000
-    assert m["wall_seconds"] == 2.5 and m["real_time_factor"] == 4.0
+    # one real-time factor: simulated time / wall time of the loop (not of the initialization)
+    assert m["loop_seconds"] == 2.5 and m["init_seconds"] == 0.5
+    assert m["real_time_factor"] == 4.0 and m["us_per_step"] == 250.0
+    assert set(m["definitions"]) >= {k for k, _ in COMPARE_ROWS}
     # the pendulum leaves 2 deg after the switch (3.1 deg): not "kept" with the default
     assert m["swingup_success"] is False
     m2 = compute_metrics(series(), T, config(kept_tolerance_deg=10.0))
@@ -114,7 +120,11 @@ def test_velocity_error_from_finite_differences_without_rd():
     cfg = config()
     del cfg["rd"]
     m = compute_metrics(s, T, cfg)
-    assert m["cartesian_max_velocity_error_mm_s"] == pytest.approx(a * w * 1e3, rel=1e-5)
+    assert m["cartesian_max_velocity_error_after_fade_mm_s"] == pytest.approx(a * w * 1e3, rel=1e-5)
+    # from the switch on the 1 mm bump in z (inside the fade) dominates: its peak slope is
+    # 1 mm * sqrt(2 / e) / 0.01 s (central differences at 1 ms: 0.7 % low)
+    bump_slope = 1.0 * math.sqrt(2 / math.e) / 0.01
+    assert m["cartesian_max_velocity_error_mm_s"] == pytest.approx(bump_slope, rel=1e-2)
     assert any("finite differences" in n for n in m["notes"])
 
 
@@ -156,7 +166,7 @@ def test_wrap():
 
 
 def test_format_table():
-    a = compute_metrics(series(), T, config(), scenario="a", wall_seconds=1.0)
+    a = compute_metrics(series(), T, config(), scenario="a", loop_seconds=1.0)
     b = compute_metrics(series(), T, config(kept_tolerance_deg=10.0), scenario="b")
     table = format_table([a, b])
     lines = table.splitlines()
@@ -167,6 +177,33 @@ def test_format_table():
     assert row.split()[-2:] == ["no", "yes"]
     row = next(ln for ln in lines if ln.startswith("max pendulum deflection"))
     assert "3.1 (axis 8)" in row
+    row = next(ln for ln in lines if ln.startswith("real-time factor"))
+    assert row.split()[-2:] == ["10", "-"]  # 10 s simulated in 1 s of loop
+    # the legend states every row's definition, the same text as metrics.json
+    legend = lines[lines.index('legend (also in metrics.json, "definitions"):') + 1:]
+    assert len(legend) == len(COMPARE_ROWS)
+    for (key, _), line in zip(COMPARE_ROWS, legend):
+        assert line.endswith(DEFINITIONS[key]) and a["definitions"][key] == DEFINITIONS[key]
+    assert "simulated time per wall time of the stepping loop" in table
+
+
+def test_limit_cycle_amplitude_over_the_last_seconds():
+    """q8 = 3.6 deg sin(2 pi t / 1.5 s) + offset, q9 = 0.32 deg cos(...) in the last 3 s
+    (6.3): half the peak-to-peak is the amplitude; a pulse before the window is ignored."""
+    s = series()
+    w = 2 * math.pi / 1.5
+    last = T >= 7.0
+    s["plant.q[8]"] = np.where(last, 0.5 * DEG + 3.6 * DEG * np.sin(w * T), 0.0)
+    s["plant.q[9]"] = np.where(last, 0.32 * DEG * np.cos(w * T), 10 * DEG * bump(5.0))
+    m = compute_metrics(s, T, config())
+    # 3 s are two periods: the sampled sine reaches its peaks to within 1 - cos(w h / 2)
+    assert m["limit_cycle_amplitude_deg"] == pytest.approx([3.6, 0.32], rel=1e-5)
+    assert m["limit_cycle_window_s"] == 3.0
+    m = compute_metrics(s, T, config(limit_cycle_window_s=6.0))  # now q9's 10 deg pulse is in
+    assert m["limit_cycle_amplitude_deg"][1] == pytest.approx((10 + 0.32) / 2, rel=1e-4)
+    m = compute_metrics(s, T, config(limit_cycle_window_s=6.5))  # starts in the fade: none
+    assert m["limit_cycle_amplitude_deg"] is None
+    assert any("limit_cycle_amplitude_deg" in n for n in m["notes"])
 
 
 def test_cartesian_errors_from_the_controllers_error_outputs_and_signal_reference():

@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from cosim import results
 from cosim.master import FmuError
-from cosim.results import compare, list_scenarios, read_csv, run_scenario
+from cosim.results import (IncompleteResultsError, OutDirError, compare, compare_metrics,
+                           list_scenarios, read_csv, run_scenario)
 from cosim.scenario import ScenarioError
 
 H = 1e-3
@@ -44,13 +46,18 @@ def test_complete_results_folder(scenario_file, tmp_path):
     r = run_scenario(path, out_dir=out, quiet=True)
     assert r.out_dir == out
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["metrics.json", "scenario.resolved.json", "scenario.toml", "timeseries.csv"]
+    # no [metrics] table: the recorded variables are still plotted
+    assert names == ["metrics.json", "recorded.png", "scenario.resolved.json", "scenario.toml",
+                     "timeseries.csv"]
     assert not leftovers(out.parent)
     assert (out / "scenario.toml").read_text() == path.read_text()
     m = json.loads((out / "metrics.json").read_text())
     assert m == json.loads(json.dumps(r.metrics))
     assert m["scenario"] == "fb" and m["steps"] == 500 and m["sim_seconds"] == 0.5
-    assert m["real_time_factor"] > 0 and m["wall_seconds"] > 0
+    # one real-time factor: simulated time over the loop's wall time (also the progress line's)
+    assert m["real_time_factor"] == pytest.approx(0.5 / m["loop_seconds"], rel=2e-3)
+    assert m["us_per_step"] == pytest.approx(m["loop_seconds"] / 500 * 1e6, rel=2e-3)
+    assert m["definitions"]["real_time_factor"].startswith("sim_seconds / loop_seconds")
     t, s, units = read_csv(out / "timeseries.csv")
     header = (out / "timeseries.csv").read_text().splitlines()[0]
     assert header == "time [s],plant.x [m],ctrl.y [m/s]"
@@ -63,8 +70,12 @@ def test_complete_results_folder(scenario_file, tmp_path):
                                    {"from": "ctrl.y", "to": "plant.u"}]
     assert info["run"]["coupling"] == "gauss-seidel"
     assert info["run"]["exchange"][0] == "plant: get x"
-    # running again into the same folder replaces it
-    r2 = run_scenario(path, out_dir=out, quiet=True, coupling="jacobi")
+    # running again into the same folder is refused (the first result stays) ...
+    with pytest.raises(OutDirError, match="already holds the results of an earlier run.*--force"):
+        run_scenario(path, out_dir=out, quiet=True, coupling="jacobi")
+    assert json.loads((out / "metrics.json").read_text())["coupling"] == "gauss-seidel"
+    # ... unless forced: then it is replaced
+    r2 = run_scenario(path, out_dir=out, quiet=True, coupling="jacobi", force=True)
     assert json.loads((out / "metrics.json").read_text())["coupling"] == "jacobi"
     assert r2.series.coupling == "jacobi" and not leftovers(out.parent)
 
@@ -77,11 +88,13 @@ def test_failed_run_is_marked_incomplete(scenario_file, tmp_path):
         run_scenario(scenario_file(text), out_dir=out, quiet=True)
     assert ei.value.out_dir == out
     names = sorted(p.name for p in out.iterdir())
-    assert "metrics.json" not in names and "timeseries.csv" not in names
-    assert "INCOMPLETE" in names and "timeseries.partial.csv" in names
+    assert names == ["INCOMPLETE", "fmu_log.txt", "scenario.resolved.json", "scenario.toml",
+                     "timeseries.csv"]
     text = (out / "INCOMPLETE").read_text()
     assert "FMU 'plant'" in text and "fmi2DoStep" in text and "non-finite" in text
-    t, s, _ = read_csv(out / "timeseries.partial.csv")
+    t, s, _ = read_csv(out / "timeseries.csv")
+    assert text.splitlines()[0].endswith(f"simulated up to t = {t[-1]:.6g} s of 1 s; the data "
+                                         "so far is in timeseries.csv")
     assert 0.69 < t[-1] < 0.72 and t.size == int(round(t[-1] / H)) + 1
     assert np.all(np.isfinite(s["plant.x"]))
     assert not leftovers(tmp_path)
@@ -99,9 +112,105 @@ def test_a_foreign_folder_is_not_overwritten(scenario_file, tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    with pytest.raises(FileExistsError):
-        run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out, quiet=True)
+    for force in (False, True):  # --force replaces earlier results only, never this
+        with pytest.raises(FileExistsError, match="not a cosim results folder"):
+            run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out,
+                         quiet=True, force=force)
     assert (out / "notes.txt").read_text() == "keep me" and len(list(out.iterdir())) == 1
+    assert not leftovers(tmp_path)
+
+
+def test_out_dir_errors_name_the_folder_given(scenario_file, tmp_path):
+    path = scenario_file(TEXT.format(name="x", a=0.0, k=-1.0))
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(OutDirError) as ei:
+        run_scenario(path, out_dir=tmp_path / "afile" / "x", quiet=True)
+    assert str(ei.value) == (f"cannot create results folder {tmp_path / 'afile' / 'x'}: "
+                             f"{tmp_path / 'afile'} is a file, not a folder")
+    with pytest.raises(OutDirError) as ei:
+        run_scenario(path, out_dir="/proc/x", quiet=True)  # the kernel's folder: no new entries
+    assert str(ei.value).startswith("cannot create results folder /proc/x: ")
+    assert ".tmp" not in str(ei.value) and ".lock" not in str(ei.value)
+    assert not leftovers(tmp_path)
+
+
+def test_an_empty_existing_folder_is_used(scenario_file, tmp_path):
+    out = tmp_path / "empty"
+    out.mkdir()
+    run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out, quiet=True)
+    assert (out / "metrics.json").is_file() and not leftovers(tmp_path)
+
+
+def test_a_locked_folder_is_refused(scenario_file, tmp_path):
+    """While another run holds the folder's lock (here: this process), a run is refused at
+    once and writes nothing; after release the lock file is gone."""
+    out = tmp_path / "busy"
+    path = scenario_file(TEXT.format(name="x", a=0.0, k=-1.0))
+    with results._claim(out) as ok:
+        assert ok
+        with pytest.raises(OutDirError, match="being written by another cosim run"):
+            run_scenario(path, out_dir=out, quiet=True)
+        assert not out.exists()
+    assert not leftovers(tmp_path)
+    run_scenario(path, out_dir=out, quiet=True)
+    assert (out / "metrics.json").is_file()
+
+
+@pytest.mark.parametrize("where", ["simulation", "csv", "plots"])
+def test_interrupt_leaves_a_complete_incomplete_folder(scenario_file, tmp_path, monkeypatch,
+                                                       where):
+    """Ctrl-C during the run or while a file is half written: one folder, marked INCOMPLETE,
+    with every sample simulated so far in timeseries.csv, and no temporary file anywhere."""
+    path = scenario_file(TEXT.format(name="x", a=0.0, k=-2.0))
+    real_write_csv = results.write_csv
+    if where == "simulation":
+        real_run = results.Master.run
+
+        def run(self, **kw):  # stop after 0.3 s of simulated time, as the master does on Ctrl-C
+            r = real_run(self, **kw)
+            n = 301
+            r.time, r.values, r.complete = r.time[:n], r.values[:n], False
+            e = KeyboardInterrupt()
+            e.partial = r
+            raise e
+
+        monkeypatch.setattr(results.Master, "run", run)
+        n_rows = 301
+    else:
+        calls = []
+
+        def half_then_interrupt(p, res):  # the first write dies half way, like a Ctrl-C
+            calls.append(p)
+            if len(calls) == 1 and where == "csv":
+                p.with_name(p.name + ".tmp").write_text("time [s],plant.x [m]\n0,1\n0.001,")
+                raise KeyboardInterrupt
+            return real_write_csv(p, res)
+
+        monkeypatch.setattr(results, "write_csv", half_then_interrupt)
+        if where == "plots":
+            import cosim.plots
+
+            def interrupted_plots(out, *a, **kw):
+                (out / "states.png.tmp.png").write_bytes(b"\x89PNG half")
+                raise KeyboardInterrupt
+
+            monkeypatch.setattr(cosim.plots, "write_plots", interrupted_plots)
+        n_rows = 501
+    out = tmp_path / "r"
+    with pytest.raises(KeyboardInterrupt) as ei:
+        run_scenario(path, out_dir=out, quiet=True, plots=where == "plots")
+    assert ei.value.out_dir == out
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["INCOMPLETE", "scenario.resolved.json", "scenario.toml", "timeseries.csv"]
+    assert (out / "INCOMPLETE").read_text().startswith("run interrupted (Ctrl-C)")
+    t, s, _ = read_csv(out / "timeseries.csv")
+    assert t.size == n_rows
+    np.testing.assert_allclose(s["plant.x"], (1 - 2 * H) ** np.arange(n_rows), rtol=1e-11)
+    assert not leftovers(tmp_path)
+    # compare names the reason instead of "no such file"
+    with pytest.raises(IncompleteResultsError, match=r"is an incomplete results folder \(run "
+                                                       r"interrupted \(Ctrl-C\)"):
+        compare_metrics([str(out)])
 
 
 def test_default_out_dir_and_compare(scenario_file, tmp_path, monkeypatch):
