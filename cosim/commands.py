@@ -113,13 +113,79 @@ def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = N
     return 0
 
 
-def print_params() -> int:
-    from fmu_build.model.parameters import load_parameter_set
+def _comment_above(lines: list[str], i: int) -> str:
+    """The comment block that documents the entry on line ``i`` of a TOML file: the ``#`` lines
+    above it, looking past sibling entries (``B`` shares ``K``'s comment) and a table header,
+    up to a blank line."""
+    found: list[str] = []
+    j = i - 1
+    while j >= 0 and lines[j].strip():
+        t = lines[j].strip()
+        if t.startswith("#"):
+            found.append(t.lstrip("#").strip())
+        elif found and not t.startswith("["):  # an earlier entry above this comment block
+            break
+        j -= 1
+    return " ".join(reversed(found)).strip()
 
-    ps = load_parameter_set()
-    print(f"parameter set '{ps.name}' (hash {ps.hash()[:16]})")
+
+def _fmt_value(v) -> str:
+    import numpy as np
+
+    a = np.asarray(v, dtype=float)
+    if a.ndim == 0:
+        return f"{float(a):.6g}"
+    return "[" + ", ".join(f"{x:.6g}" for x in a.ravel()) + "]"
+
+
+def print_params(path: str | None = None) -> int:
+    """``cosim params``: every value of the parameter set with its unit, its source and the
+    comment of the parameter file that explains it (an "assumed" value's reasoning)."""
+    import re
+    import tomllib
+
+    from fmu_build.model.parameters import DATA_DIR, load_parameter_set
+
+    file = Path(path) if path else DATA_DIR / "default.toml"
+    ps = load_parameter_set(file)
+    text = file.read_text()
+    lines = text.splitlines()
+    doc = tomllib.loads(text)
+    table = ""
+    where: dict[str, int] = {}
+    for i, ln in enumerate(lines):  # line of every entry, as "table.key"
+        h = re.match(r"\s*\[([^\]]+)\]", ln)
+        if h:
+            table = h[1].strip()
+            where.setdefault(table, i)
+            continue
+        k = re.match(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*=", ln)
+        if k:
+            where.setdefault(f"{table}.{k[1]}" if table else k[1], i)
+    P = ps.params
+    print(f"parameter set '{ps.name}' ({file}, hash {ps.hash()[:16]}); SI units")
     for key, source in ps.sources.items():
-        print(f"  {key:<12} {source}")
+        if key.startswith("body."):
+            k = int(key.split(".")[1])
+            values = [("mass", P.m[k - 1], "kg"), ("com", P.com[k - 1], "m"),
+                      ("inertia xx yy zz xy xz yz", P.inertia[k - 1], "kg.m2")]
+            print(f"{key}")
+            for name, v, unit in values:
+                print(f"    {name} = {_fmt_value(v)} {unit}")
+        else:
+            entry = doc
+            for part in key.split("."):
+                entry = entry.get(part, {}) if isinstance(entry, dict) else {}
+            value = entry.get("value") if isinstance(entry, dict) else None
+            unit = entry.get("unit", "") if isinstance(entry, dict) else ""
+            print(f"{key} = {_fmt_value(value) if value is not None else '?'} {unit}".rstrip())
+        print(f"    source: {source}")
+        line = where.get(key, where.get(key.rsplit(".", 1)[0] if "." in key else key))
+        note = _comment_above(lines, line) if line is not None else ""
+        if key.startswith("body.") and int(key.split(".")[1]) <= 6:
+            note = doc.get("robot_links", {}).get("source", "")
+        if note:
+            print(f"    comment: {note}")
     return 0
 
 

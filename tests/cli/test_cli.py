@@ -23,3 +23,23 @@ def test_help_and_version():
 def test_params_prints_provenance():
     out = subprocess.run([_script(), "params"], capture_output=True, text=True, check=True).stdout
     assert "thesis Table A.2" in out and "rtt_lwr" in out
+
+
+def test_params_prints_values_units_and_the_comment_a_source_refers_to():
+    """Values with units, and for "assumed (see comment)" the comment itself (issue 10.4)."""
+    from fmu_build.model.parameters import load_parameter_set
+
+    out = subprocess.run([_script(), "params"], capture_output=True, text=True, check=True).stdout
+    lines = out.splitlines()
+    ps = load_parameter_set()
+    k = lines.index("K = [15000, 15000, 10000, 10000, 5000, 5000, 5000] N.m/rad")
+    assert ps.params.K == [15000.0, 15000.0, 10000.0, 10000.0, 5000.0, 5000.0, 5000.0]
+    assert lines[k + 1] == "    source: assumed (see comment)"
+    assert lines[k + 2].startswith("    comment: Elastic joints (4.26): stiffness K and reflected "
+                                   "rotor inertia B") and "ASSUMED: the thesis gives no numbers" in lines[k + 2]
+    b = lines.index("B = [0.4, 0.4, 0.3, 0.3, 0.2, 0.2, 0.2] kg.m2")
+    assert lines[b + 2] == lines[k + 2]  # B's "see comment" is the same block
+    assert "g = 9.81 m/s2" in lines and "limits.tau = [200, 200, 100, 100, 100, 30, 30] N.m" in lines
+    m8 = lines.index("body.8") + 1
+    assert lines[m8] == f"    mass = {ps.params.m[7]:.6g} kg" == "    mass = 0.222714 kg"
+    assert "(see comment)" not in "\n".join(ln for ln in lines if "comment:" in ln)
