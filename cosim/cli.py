@@ -68,7 +68,14 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("names", nargs="*", help="benchmarks/bench_<name>.py to run (default: all)")
     bn.add_argument("--json", action="store_true", help="print only the JSON object")
 
-    sub.add_parser("params", help="print the default parameter set with the source of every value")
+    sub.add_parser("params", help="print the default parameter set: values, units, sources, comments")
+
+    dc = sub.add_parser("docs", help="regenerate docs/fmu-variables.md from the built FMUs")
+    dc.add_argument("--fmu-dir", default="build/fmus",
+                    help="FMU folder (default: build/fmus, built first if anything changed)")
+    dc.add_argument("--out", default="docs/fmu-variables.md", help="the file to write")
+    dc.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 if the file differs from what the FMUs say")
     return p
 
 
@@ -131,6 +138,9 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "params":
         from .commands import print_params
         return print_params()
+    if args.command == "docs":
+        from .commands import docs
+        return docs(args.fmu_dir, args.out, check=args.check)
     if args.command == "build":
         from .commands import build
         return build(args.out, force=args.force, quiet=args.quiet)

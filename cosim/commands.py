@@ -189,6 +189,26 @@ def print_params(path: str | None = None) -> int:
     return 0
 
 
+def docs(fmu_dir: str, out: str, *, check: bool = False) -> int:
+    """``cosim docs``: the FMU variable reference from the FMUs' modelDescription.xml."""
+    from .fmu_docs import write
+
+    if Path(fmu_dir) == Path("build/fmus"):
+        rc = build(fmu_dir, quiet=True)
+        if rc:
+            return rc
+    try:
+        same, _ = write(fmu_dir, out, check=check, shown_dir=str(fmu_dir))
+    except (OSError, ValueError) as e:
+        print(f"cosim docs: {e}", file=sys.stderr)
+        return 2
+    if check:
+        print(f"{out}: {'up to date' if same else 'STALE: run `cosim docs` and commit it'}")
+        return 0 if same else 1
+    print(f"{out}: {'unchanged' if same else 'written'} (from {fmu_dir})")
+    return 0
+
+
 def build(out: str, *, force: bool = False, quiet: bool = False) -> int:
     from fmu_build.build import build_all
 

@@ -40,7 +40,10 @@ KEYS = [
     "notes",
 ]
 
-LIMIT_CYCLE_WINDOW_S = 3.0  # default [metrics].limit_cycle_window_s: two periods of the 6.3 cycle
+# default [metrics].limit_cycle_window_s: more than one period (about 1.5 s) of the 6.3 limit
+# cycle, short enough that the response to the last pulse of thesis-experiment-friction
+# (20.5 s) has died out in its last 2 s (a 3 s window would still catch it in q9)
+LIMIT_CYCLE_WINDOW_S = 2.0
 
 # What every metric means: written to metrics.json ("definitions") and below the table.
 DEFINITIONS = {
@@ -65,7 +68,7 @@ DEFINITIONS = {
                                          "end, the fade included (5.7)",
     "cartesian_max_velocity_error_after_fade_mm_s": "the same from the end of the fade on",
     "limit_cycle_amplitude_deg": "half the peak-to-peak of q8, q9 over the last "
-                                 "limit_cycle_window_s of the run (default 3 s; only when that "
+                                 f"limit_cycle_window_s of the run (default {LIMIT_CYCLE_WINDOW_S:g} s; only when that "
                                  "window lies after the fade): the amplitude of the limit cycle "
                                  "of 6.3 once it has settled (a pulse inside the window counts "
                                  "too)",
@@ -384,8 +387,10 @@ def _cell(v) -> str:
         vals = [x for x in v if x is not None]
         if not vals:
             return "-"
+        if len(v) == 2 and len(vals) == 2:  # the pendulum axes: both matter (6.3)
+            return f"{vals[0]:.4g} / {vals[1]:.4g} (axes 8 / 9)"
         j = int(np.argmax(vals))
-        return f"{vals[j]:.4g} (axis {j + 1 + (7 if len(v) == 2 else 0)})"
+        return f"{vals[j]:.4g} (axis {j + 1})"
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)

@@ -162,7 +162,7 @@ def _figure(plt, n: int, height: float = 2.3, sharex: bool = True):
 def _save(fig, path: Path) -> Path:
     """Label the time axis, lay out, write atomically (temp file + rename), close."""
     fig.axes[-1].set_xlabel("t [s]")
-    fig.subplots_adjust(left=0.1, right=0.98, top=0.93, bottom=0.1 / len(fig.axes) ** 0.5,
+    fig.subplots_adjust(left=0.12, right=0.98, top=0.93, bottom=0.1 / len(fig.axes) ** 0.5,
                         hspace=0.12)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=DPI)  # a Figure without pyplot renders with Agg for PNG
@@ -223,13 +223,13 @@ def write_plots(out: Path, t: np.ndarray, series: Mapping[str, np.ndarray], conf
         n = 2 if settled is not None and settled.sum() >= 2 else 1
         fig, axes = _figure(plt, n, 2.4, sharex=False)  # the zoom has its own time range
         _lines(axes[0], t, pend, None, AXIS_LABELS[7:])
-        axes[0].set_ylabel("q8, q9 [deg]\n(0 = upright)")
+        axes[0].set_ylabel("q8, q9 [deg]\n0 = upright", fontsize=9)
         axes[0].set_title(f"{title}: pendulum angles (axes 8, 9)", fontsize=9)
         if n == 2:
             ts, ps = t[settled], pend[settled]
             ax = axes[1]
             _lines(ax, ts, ps, None, AXIS_LABELS[7:])
-            ax.set_ylabel("after the switch [deg]")
+            ax.set_ylabel("after the switch\n[deg]", fontsize=9)
             amp = metrics.get("limit_cycle_amplitude_deg")
             if amp:
                 w = metrics.get("limit_cycle_window_s")

@@ -176,7 +176,7 @@ def test_format_table():
     row = next(ln for ln in lines if ln.startswith("swing-up success"))
     assert row.split()[-2:] == ["no", "yes"]
     row = next(ln for ln in lines if ln.startswith("max pendulum deflection"))
-    assert "3.1 (axis 8)" in row
+    assert row.count("3.1 / 1 (axes 8 / 9)") == 2
     row = next(ln for ln in lines if ln.startswith("real-time factor"))
     assert row.split()[-2:] == ["10", "-"]  # 10 s simulated in 1 s of loop
     # the legend states every row's definition, the same text as metrics.json
@@ -189,16 +189,17 @@ def test_format_table():
 
 def test_limit_cycle_amplitude_over_the_last_seconds():
     """q8 = 3.6 deg sin(2 pi t / 1.5 s) + offset, q9 = 0.32 deg cos(...) in the last 3 s
-    (6.3): half the peak-to-peak is the amplitude; a pulse before the window is ignored."""
+    (6.3): half the peak-to-peak over the last 2 s (default) is the amplitude; a pulse
+    before the window is ignored."""
     s = series()
     w = 2 * math.pi / 1.5
     last = T >= 7.0
     s["plant.q[8]"] = np.where(last, 0.5 * DEG + 3.6 * DEG * np.sin(w * T), 0.0)
     s["plant.q[9]"] = np.where(last, 0.32 * DEG * np.cos(w * T), 10 * DEG * bump(5.0))
     m = compute_metrics(s, T, config())
-    # 3 s are two periods: the sampled sine reaches its peaks to within 1 - cos(w h / 2)
+    # 2 s hold a whole period: the sampled sine reaches its peaks to within 1 - cos(w h / 2)
     assert m["limit_cycle_amplitude_deg"] == pytest.approx([3.6, 0.32], rel=1e-5)
-    assert m["limit_cycle_window_s"] == 3.0
+    assert m["limit_cycle_window_s"] == 2.0
     m = compute_metrics(s, T, config(limit_cycle_window_s=6.0))  # now q9's 10 deg pulse is in
     assert m["limit_cycle_amplitude_deg"][1] == pytest.approx((10 + 0.32) / 2, rel=1e-4)
     m = compute_metrics(s, T, config(limit_cycle_window_s=6.5))  # starts in the fade: none
