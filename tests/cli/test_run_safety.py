@@ -191,3 +191,38 @@ def test_out_in_proc_names_the_folder_not_a_temporary_name(scenario):
     assert r.returncode == 2
     assert r.stderr.startswith("cosim run: cannot create results folder /proc/x: ")
     assert ".tmp" not in r.stderr and ".lock" not in r.stderr and os.path.exists("/proc")
+
+
+def interrupt(args, *, cwd, wait_for_line: bool):
+    """Start ``cosim args``, send SIGINT (after its first stderr line, or at once after 2 s),
+    return (exit code, stderr)."""
+    import time
+
+    exe = str(Path(sys.executable).parent / "cosim")
+    p = subprocess.Popen([exe, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, cwd=cwd, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    first = p.stderr.readline() if wait_for_line else ""
+    if not wait_for_line:
+        time.sleep(2.0)  # only a trigger: the build below takes a minute
+    p.send_signal(signal.SIGINT)
+    _, rest = p.communicate(timeout=120)
+    return p.returncode, first + rest
+
+
+def test_ctrl_c_during_the_build_leaves_no_partial_fmu(tmp_path):
+    rc, err = interrupt(["build", "--out", tmp_path / "fmus", "--quiet"], cwd=tmp_path,
+                        wait_for_line=False)
+    assert rc == 130 and err == "cosim: interrupted\n"
+    left = list((tmp_path / "fmus").iterdir()) if (tmp_path / "fmus").exists() else []
+    assert all(p.suffix in (".fmu", ".stamp") for p in left), left  # finished ones only
+
+
+def test_ctrl_c_during_compare(scenario, tmp_path):
+    rc, err = interrupt(["compare", scenario("long", stop=1e4, interval=100)], cwd=tmp_path,
+                        wait_for_line=True)
+    assert rc == 130 and "Traceback" not in err
+    (folder,) = (tmp_path / "results").iterdir()
+    assert err.splitlines()[-1] == (f"cosim: interrupted; partial results in "
+                                    f"{Path('results') / folder.name} (marked INCOMPLETE)")
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "INCOMPLETE", "scenario.resolved.json", "scenario.toml", "timeseries.csv"]
