@@ -3,7 +3,8 @@
     from cosim.api import run_scenario, list_scenarios, compare
 
 - ``run_scenario(path_or_name, out_dir=None, quiet=False, coupling=None, *, fmu_dir=None,
-  plots=True, stop_time=None) -> RunResult`` (``.metrics``, ``.out_dir``, ``.series``);
+  plots=True, stop_time=None, force=False) -> RunResult`` (``.metrics``, ``.out_dir``,
+  ``.series``); an existing non-empty ``out_dir`` is refused unless ``force``;
 - ``list_scenarios() -> [(name, description), ...]``;
 - ``compare(names) -> str``: one table, a column per scenario name, scenario file or results
   folder (``compare_metrics`` returns the metrics dicts instead).
@@ -11,7 +12,9 @@
 Errors: :class:`ScenarioError` (the file, the key and what was expected; nothing written),
 :class:`AlgebraicLoopError` (a ScenarioError naming FMUs and variables), :class:`FmuError`
 (the FMU, the call, the time and its log; ``e.out_dir`` is the results folder marked
-INCOMPLETE).
+INCOMPLETE), :class:`~cosim.results.OutDirError` (the results folder exists, is being written
+by another run, or cannot be created; nothing written). ``KeyboardInterrupt`` leaves a folder
+marked INCOMPLETE too (``e.out_dir``).
 """
 
 from .master import FmuError, Master, SimulationResult, simulate

@@ -165,7 +165,9 @@ def _save(fig, path: Path) -> Path:
     fig.subplots_adjust(left=0.12, right=0.98, top=0.93, bottom=0.1 / len(fig.axes) ** 0.5,
                         hspace=0.12)
     tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=DPI)  # a Figure without pyplot renders with Agg for PNG
+    # a Figure without pyplot renders with Agg for PNG; light zlib compression: 5x faster to
+    # encode, files about 1.5x larger
+    fig.savefig(tmp, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
     tmp.replace(path)
     return path
 

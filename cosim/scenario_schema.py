@@ -54,6 +54,8 @@ METRIC_SETTINGS = {
     "swingup_end_s": "a positive number: when the swing-up counts as finished if no switch signal",
     "tool_reference": '"initial" (r at t = 0), [x, y, z] in m, or "<fmu>.<var>[a..b]": the '
                       "initial value of these 3 variables",
+    "limit_cycle_window_s": "a positive number: the last seconds over which the pendulum "
+                            "amplitude limit_cycle_amplitude_deg is taken (default 2.0)",
 }
 
 SIGNAL_SETTINGS = ("tool_reference",)  # settings that may name variables
