@@ -9,8 +9,13 @@ why; nothing here raises on missing or short data.
 
 Phases: the swing-up phase is t < t_switch (the first rise of ``switch``; without a switch
 signal ``swingup_end_s`` if given, else the whole run); the stabilization phase is
-t >= t_switch, and the Cartesian errors are taken from t_switch + ``fade_time_s`` on
-(the fade of eq. 4.31 mixes both controllers before).
+t >= t_switch. The Cartesian errors are reported twice: from t_switch on, the fade of eq.
+4.31 included (the peak the plots and the CSV show), and, as ``..._after_fade_...``, from
+t_switch + ``fade_time_s`` on (the fade mixes both controllers before).
+
+Every metric's definition is in :data:`DEFINITIONS`, written into metrics.json
+(``"definitions"``) and printed as the legend of :func:`format_table`. The real-time factor
+is one figure everywhere: simulated time / wall time of the stepping loop.
 """
 
 from __future__ import annotations

@@ -228,3 +228,38 @@ def test_default_out_dir_and_compare(scenario_file, tmp_path, monkeypatch):
 def test_list_scenarios_has_descriptions():
     names = dict(list_scenarios())
     assert "thesis-stabilization" in names and "5.6-5.7" in names["thesis-stabilization"]
+
+
+def test_jacobi_delay_is_one_step_per_feedthrough_hop(scenario_file, tmp_path):
+    """The loop plant -> ctrl (a gain: direct feedthrough) -> plant has 1 hop; under Jacobi
+    the feedback is then exactly one step late: x_{k+1} = x_k + h k x_{k-1} instead of
+    x_{k+1} = (1 + h k) x_k. run_scenario(jacobi_delay_ok=False) refuses it, naming the loop."""
+    from cosim.coupling import worst_jacobi_loop
+    from cosim.results import CouplingRefused
+    from cosim.scenario import load_scenario, resolve
+
+    path = scenario_file(TEXT.format(name="fb", a=0.0, k=-2.0))
+    loop = worst_jacobi_loop(resolve(load_scenario(path)))
+    assert loop.fmus == ("ctrl", "plant") and loop.hops == ("ctrl",)
+    with pytest.raises(CouplingRefused, match="passes 1 direct-feedthrough FMU"):
+        run_scenario(path, out_dir=tmp_path / "j", quiet=True, coupling="jacobi",
+                     jacobi_delay_ok=False)
+    assert not (tmp_path / "j").exists() and not leftovers(tmp_path)
+    r = run_scenario(path, out_dir=tmp_path / "j", quiet=True, coupling="jacobi", plots=False)
+    x = np.empty(501)
+    x[0] = 1.0
+    x[1] = x[0] + H * -2.0 * x[0]  # the exchange at t_0 is Gauss-Seidel in both schemes
+    for k in range(1, 500):
+        x[k + 1] = x[k] + H * -2.0 * x[k - 1]
+    np.testing.assert_allclose(r.series.get("plant.x"), x, rtol=1e-12)
+
+
+def test_thesis_loop_has_three_feedthrough_hops(project_fmus):
+    """plant -> sensors -> swingup -> supervisor -> plant: sensors, TVLQR and supervisor pass
+    their inputs straight through (master docstring: 3 steps under Jacobi)."""
+    from cosim.coupling import worst_jacobi_loop
+    from cosim.scenario import load_scenario, resolve
+
+    loop = worst_jacobi_loop(resolve(load_scenario("thesis-stabilization"), fmu_dir=project_fmus))
+    assert loop.hops == ("sensors", "swingup", "supervisor")
+    assert loop.describe(1e-3).endswith("the feedback arrives 3 steps (3 ms) late")
