@@ -99,9 +99,11 @@ def test_bearing_friction_gives_the_limit_cycle_of_6_3(fmu_dir, tmp_path):
         s = r.series
         window = (s.time >= 5.0) & (s.time < 12.0)
         q = s.values[window][:, [s.names.index("plant.q[8]"), s.names.index("plant.q[9]")]]
-        return np.degrees(np.ptp(q, axis=0) / 2)
+        # and the metric the results table reports (half peak-to-peak over the last 2 s)
+        return np.degrees(np.ptp(q, axis=0) / 2), r.metrics["limit_cycle_amplitude_deg"]
 
-    a8, a9 = amplitudes("thesis-experiment-friction")
+    (a8, a9), (m8, m9) = amplitudes("thesis-experiment-friction")
     assert a8 == pytest.approx(3.6, abs=0.3) and a9 == pytest.approx(0.32, abs=0.1)
-    b8, b9 = amplitudes("thesis-experiment-gains")
+    assert m8 == pytest.approx(3.6, abs=0.3) and m9 == pytest.approx(0.32, abs=0.1)
+    (b8, b9), _ = amplitudes("thesis-experiment-gains")
     assert b8 < 0.1 and b9 < 0.1  # no friction: quiet within a few encoder steps
