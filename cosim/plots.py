@@ -72,9 +72,12 @@ def decimate(t: np.ndarray, y: np.ndarray, n: int = MAX_POINTS) -> tuple[np.ndar
     m = t.size // k
     head = y2[: m * k].reshape(m, k, -1)
     lo, hi = np.nanmin(head, axis=1), np.nanmax(head, axis=1)
+    # in the order they occur, so a monotone stretch stays a line and does not zigzag
+    fall = np.nanargmax(head, axis=1) < np.nanargmin(head, axis=1)
+    first, second = np.where(fall, hi, lo), np.where(fall, lo, hi)
     tb = t[: m * k].reshape(m, k)
     td = np.column_stack([tb[:, 0], tb[:, k // 2]]).ravel()
-    yd = np.stack([lo, hi], axis=1).reshape(2 * m, -1)
+    yd = np.stack([first, second], axis=1).reshape(2 * m, -1)
     if m * k < t.size:  # the tail, and always the last sample
         td = np.concatenate([td, t[m * k:]])
         yd = np.concatenate([yd, y2[m * k:]])
@@ -162,8 +165,10 @@ def _figure(plt, n: int, height: float = 2.3, sharex: bool = True):
 def _save(fig, path: Path) -> Path:
     """Label the time axis, lay out, write atomically (temp file + rename), close."""
     fig.axes[-1].set_xlabel("t [s]")
-    fig.subplots_adjust(left=0.12, right=0.98, top=0.93, bottom=0.1 / len(fig.axes) ** 0.5,
-                        hspace=0.12)
+    height = fig.get_figheight()  # margins in inches, whatever the number of panels
+    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height,
+                        hspace=0.12 if fig.axes[0].get_shared_x_axes().joined(
+                            fig.axes[0], fig.axes[-1]) else 0.3)
     tmp = path.with_name(path.name + ".tmp.png")
     # a Figure without pyplot renders with Agg for PNG; light zlib compression: 5x faster to
     # encode, files about 1.5x larger
@@ -235,8 +240,9 @@ def write_plots(out: Path, t: np.ndarray, series: Mapping[str, np.ndarray], conf
             amp = metrics.get("limit_cycle_amplitude_deg")
             if amp:
                 w = metrics.get("limit_cycle_window_s")
-                ax.text(0.01, 0.03, f"limit-cycle amplitude (last {w:g} s): q8 {amp[0]:.3g} deg, "
-                        f"q9 {amp[1]:.3g} deg", transform=ax.transAxes, fontsize=7, color="0.2")
+                ax.text(0.01, 0.03, f"amplitude over the last {w:g} s (limit cycle, 6.3): "
+                        f"q8 {amp[0]:.3g} deg, q9 {amp[1]:.3g} deg", transform=ax.transAxes,
+                        fontsize=7, color="0.2")
             ev.mark(ax, label=False)
             ax.set_xlim(ts[0], ts[-1])
         for ax in axes:
