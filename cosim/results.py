@@ -326,8 +326,11 @@ def _incomplete_text(e: BaseException, partial: SimulationResult | None, stop: f
 
 def _finish_incomplete(tmp: Path, out: Path, e: BaseException, partial, stop: float) -> bool:
     """Turn the temporary folder into an INCOMPLETE results folder at ``out`` (True) or
-    remove it when that is impossible (False). Runs with Ctrl-C ignored."""
+    remove it (False): when that is impossible, or after a Ctrl-C before anything was
+    simulated (nothing worth keeping). Runs with Ctrl-C ignored."""
     try:
+        if isinstance(e, KeyboardInterrupt) and (partial is None or not partial.time.size):
+            return False
         for f in tmp.iterdir():  # half-written files of the interrupted step
             if ".tmp" in f.name or f.name == "metrics.json":
                 f.unlink()
@@ -389,12 +392,12 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
             with _no_interrupt():
                 partial = getattr(e, "partial", None)
                 if _finish_incomplete(tmp, out, e, partial, scenario.stop_time):
-                    e.out_dir = out
-                    if not isinstance(e, (FmuError, KeyboardInterrupt)):
-                        try:
+                    try:
+                        e.out_dir = out
+                        if not isinstance(e, (FmuError, KeyboardInterrupt)):
                             e.add_note(f"incomplete results in {out}")
-                        except AttributeError:
-                            pass
+                    except AttributeError:  # an exception type without a __dict__
+                        pass
             raise
 
 

@@ -263,3 +263,17 @@ def test_thesis_loop_has_three_feedthrough_hops(project_fmus):
     loop = worst_jacobi_loop(resolve(load_scenario("thesis-stabilization"), fmu_dir=project_fmus))
     assert loop.hops == ("sensors", "swingup", "supervisor")
     assert loop.describe(1e-3).endswith("the feedback arrives 3 steps (3 ms) late")
+
+
+def test_interrupt_before_anything_was_simulated_leaves_nothing(scenario_file, tmp_path,
+                                                                monkeypatch):
+    def run(self, **kw):
+        raise KeyboardInterrupt  # e.g. Ctrl-C while the FMUs are being instantiated
+
+    monkeypatch.setattr(results.Master, "run", run)
+    out = tmp_path / "r"
+    with pytest.raises(KeyboardInterrupt) as ei:
+        run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out,
+                     quiet=True)
+    assert getattr(ei.value, "out_dir", None) is None
+    assert not out.exists() and not leftovers(tmp_path)
