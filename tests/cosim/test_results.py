@@ -277,3 +277,12 @@ def test_interrupt_before_anything_was_simulated_leaves_nothing(scenario_file, t
                      quiet=True)
     assert getattr(ei.value, "out_dir", None) is None
     assert not out.exists() and not leftovers(tmp_path)
+
+
+def test_compare_names_a_folder_that_is_no_results_folder(tmp_path):
+    (tmp_path / "notes").mkdir()
+    with pytest.raises(OutDirError) as ei:
+        compare_metrics([str(tmp_path / "notes")])
+    assert str(ei.value) == (f"{tmp_path / 'notes'} is a folder but not a cosim results folder "
+                             "(no metrics.json); give a results folder, a scenario name or a "
+                             "scenario file")
