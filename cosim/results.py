@@ -183,7 +183,8 @@ def _claim(out_dir: Path, *, wait: bool = False):
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as e:
-            raise OutDirError(f"cannot create results folder {out_dir}: {e.strerror}") from None
+            raise OutDirError(f"cannot create results folder {out_dir}: cannot write into "
+                              f"{out_dir.parent} ({e.strerror})") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
