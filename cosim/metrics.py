@@ -83,6 +83,18 @@ DEFINITIONS = {
     "first_limit_violation_s": "first time an angle, velocity or torque of axes 1-7 exceeds "
                                "its limit ([limits], Table A.1); every violation is listed in "
                                "limit_violations",
+    "scenario": "the scenario's name",
+    "coupling": "the coupling scheme the run used (gauss-seidel or jacobi)",
+    "swingup_max_feedback_torque_per_axis_nm": "swingup_max_feedback_torque_nm per axis 1-7",
+    "cartesian_max_position_error_per_axis_mm": "cartesian_max_position_error_mm per axis "
+                                                "x, y, z",
+    "cartesian_max_velocity_error_per_axis_mm_s": "cartesian_max_velocity_error_mm_s per axis "
+                                                  "x, y, z",
+    "limit_cycle_window_s": "the window of limit_cycle_amplitude_deg, s",
+    "limit_violations": "one entry per (axis, kind) over its limit: first time, axis, kind "
+                        "(angle, velocity, torque), the largest ratio |x| / limit and when",
+    "steps": "communication steps done",
+    "notes": "why a metric is null, or how it was computed when that is not the default",
     "sim_seconds": "simulated time, stop_time - start_time",
     "init_seconds": "wall time from loading the FMUs to the end of their initialization",
     "loop_seconds": "wall time of the stepping loop alone",

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.limits import Limits
-from cosim.metrics import COMPARE_ROWS, DEFINITIONS, compute_metrics, format_table, wrap
+from cosim.metrics import COMPARE_ROWS, DEFINITIONS, KEYS, compute_metrics, format_table, wrap
 
 DEG = math.pi / 180
 H = 1e-3
@@ -106,7 +106,7 @@ def test_metrics_of_a_known_run():
     # one real-time factor: simulated time / wall time of the loop (not of the initialization)
     assert m["loop_seconds"] == 2.5 and m["init_seconds"] == 0.5
     assert m["real_time_factor"] == 4.0 and m["us_per_step"] == 250.0
-    assert set(m["definitions"]) >= {k for k, _ in COMPARE_ROWS}
+    assert set(m["definitions"]) == set(KEYS)  # every metric says what it means
     # the pendulum leaves 2 deg after the switch (3.1 deg): not "kept" with the default
     assert m["swingup_success"] is False
     m2 = compute_metrics(series(), T, config(kept_tolerance_deg=10.0))
