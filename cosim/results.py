@@ -365,8 +365,10 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
     runs the Python reference loop instead of the C stepping kernel (same results bit for
     bit). ``jacobi_delay_ok=False`` refuses Jacobi coupling where it delays a feedback loop
     (:class:`CouplingRefused`, naming the loop; what ``cosim run`` does). Raises
-    :class:`~cosim.scenario.ScenarioError` or :class:`OutDirError` (nothing written), :class:`~cosim.master.FmuError` (``e.out_dir`` is the folder marked
-    INCOMPLETE) or ``KeyboardInterrupt`` (``e.out_dir`` likewise, when anything was run).
+    :class:`~cosim.scenario.ScenarioError`, :class:`CouplingRefused` or :class:`OutDirError`
+    (nothing written), :class:`~cosim.master.FmuError` (``e.out_dir`` is the folder marked
+    INCOMPLETE) or ``KeyboardInterrupt`` (``e.out_dir`` likewise, when anything was
+    simulated; else nothing is left).
     """
     scenario = load_scenario(path_or_name)
     if stop_time is not None:
