@@ -226,3 +226,18 @@ def test_ctrl_c_during_compare(scenario, tmp_path):
                                     f"{Path('results') / folder.name} (marked INCOMPLETE)")
     assert sorted(p.name for p in folder.iterdir()) == [
         "INCOMPLETE", "scenario.resolved.json", "scenario.toml", "timeseries.csv"]
+
+
+def test_concurrent_runs_with_default_folders_both_keep_their_results(scenario, tmp_path):
+    """Without --out both runs succeed into distinct results/<name>-<time>[-n] folders (the
+    same second gives the same base name; the lock makes the second take the next)."""
+    exe = str(Path(sys.executable).parent / "cosim")
+    path = scenario("same", stop=20.0)
+    procs = [subprocess.Popen([exe, "run", str(path), "--json", "--no-plots"], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    folders = sorted((tmp_path / "results").iterdir())
+    assert len(folders) == 2 and all((f / "metrics.json").is_file() for f in folders)
+    assert all(f.name.startswith("same-") for f in folders) and not hidden(tmp_path / "results")
