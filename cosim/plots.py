@@ -166,7 +166,7 @@ def _save(fig, path: Path) -> Path:
     """Label the time axis, lay out, write atomically (temp file + rename), close."""
     fig.axes[-1].set_xlabel("t [s]")
     height = fig.get_figheight()  # margins in inches, whatever the number of panels
-    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height,
+    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.35 / height, bottom=0.6 / height,
                         hspace=0.12 if fig.axes[0].get_shared_x_axes().joined(
                             fig.axes[0], fig.axes[-1]) else 0.3)
     tmp = path.with_name(path.name + ".tmp.png")
