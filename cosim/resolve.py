@@ -2,7 +2,11 @@
 
 :func:`resolve` reads the modelDescription.xml of every FMU and checks files (with the
 `cosim build` hint), variables (close matches suggested), causality, types, settable
-parameters and algebraic loops.
+parameters and algebraic loops. Every error names the file that declares the key: the
+scenario, its system or a parameter set. Variables that the *system* records or evaluates on an
+instance the scenario swapped for another FMU are kept when the new FMU has them and dropped,
+with a note, when it has not (a user's controller need not have the cascade's diagnostic
+outputs); connections are never dropped.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .graph import find_algebraic_loop
+from .graph import compress, find_algebraic_loop, natural_key
 from .scenario_schema import (METRIC_SIGNALS, SIGNAL_SETTINGS, Connection, Scenario, ScenarioError,
                               _is_refs, _show, _typename, suggest)
 
@@ -79,6 +83,7 @@ class ResolvedScenario:
     fmu_paths: dict[str, Path]
     models: dict[str, ModelInfo]       # by instance name (instances may share a ModelInfo)
     missing: list[str] = field(default_factory=list)  # instances skipped (missing="skip")
+    notes: list[str] = field(default_factory=list)    # what was dropped, and why
 
     def variable(self, fmu: str, var: str):
         return self.models[fmu].variables[var]
@@ -101,6 +106,11 @@ class ResolvedScenario:
                 "generation_tool": info.md.generationTool,
             })
         d["missing_fmus"] = self.missing
+        d["layers"] = list(self.scenario.layers) or [self.scenario.source]
+        if self.scenario.system:
+            d["system"] = self.scenario.system
+        if self.notes:
+            d["notes"] = list(self.notes)
         return d
 
 
@@ -156,7 +166,7 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             others = ", ".join(sp.file for _, sp in absent[1:])
             raise s.error(f"fmus.{n0}.file", f"{_show(sp0.file)}: {base / sp0.file} does not exist"
                           + (f" (nor {others})" if others else ""),
-                          f"an FMU file in {base} (fmu_dir)", BUILD_HINT)
+                          f"an FMU file in {base} (fmu_dir)", BUILD_HINT, file=sp0.origin)
     for name, spec in s.fmus.items():
         p = Path(spec.file)
         if not p.is_absolute():
@@ -167,38 +177,55 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
                 skipped.append(name)
                 continue
             raise s.error(key, f"{_show(spec.file)}: {p} does not exist",
-                          f"an FMU file in {base} (fmu_dir)", BUILD_HINT)
+                          f"an FMU file in {base} (fmu_dir)", BUILD_HINT, file=spec.origin)
         rp = p.resolve()
         if rp not in cache:
             try:
                 cache[rp] = read_model(p)
             except Exception as e:  # fmpy raises plain Exceptions for broken files
                 raise s.error(key, f"{p} is not a readable FMU: {e}",
-                              "an FMI 2.0 Co-Simulation FMU", BUILD_HINT) from None
+                              "an FMI 2.0 Co-Simulation FMU", BUILD_HINT, file=spec.origin) from None
         info = cache[rp]
         if info.md.fmiVersion != "2.0" or info.md.coSimulation is None:
             raise s.error(key, f"{p} is FMI {info.md.fmiVersion}"
                           + ("" if info.md.coSimulation else " without Co-Simulation"),
-                          "an FMI 2.0 Co-Simulation FMU")
+                          "an FMI 2.0 Co-Simulation FMU", file=spec.origin)
         paths[name] = p
         models[name] = info
         for pname, val in spec.parameters.items():
             pkey = spec.parameter_keys[pname]
+            pfile = spec.parameter_files.get(pname)
             var = info.variables.get(pname)
             if var is None:
                 cands = [n for n, v in info.variables.items() if settable(v)]
+                hint = suggest(pname, cands) or None
+                if spec.swapped_by and pfile != s.source:
+                    hint = "; ".join(filter(None, [hint, f"{name} is {p.name}, swapped by "
+                                     f"{spec.swapped_by}; inherit_parameters = false there drops "
+                                     "the system's parameters of " + name]))
                 raise s.error(pkey, f"unknown variable {pname!r} of FMU {name!r} ({p.name})",
-                              "a parameter or an input of " + name, suggest(pname, cands) or None)
+                              "a parameter or an input of " + name, hint, file=pfile)
             if not settable(var):
                 raise s.error(pkey, f"{name}.{pname} has causality {var.causality} and "
                               f"variability {var.variability}; it cannot be set",
-                              "a parameter or an input")
+                              "a parameter or an input", file=pfile)
             if not _value_ok(var.type, val):
                 raise s.error(pkey, f"{_show(val)} is {_typename(val)}",
                               f"{_TYPE_EXPECT.get(var.type, var.type)} ({name}.{pname} is "
-                              f"{var.type})")
+                              f"{var.type})", file=pfile)
 
-    def lookup(ref: tuple[str, str], key: str, role: str | None):
+    def swap_hint(fmu: str) -> str | None:
+        """For a swapped instance: the interface the system connects."""
+        spec = s.fmus[fmu]
+        if not spec.swapped_by:
+            return None
+        ins = compress(sorted({c.dst[1] for c in s.connections if c.dst[0] == fmu}, key=natural_key))
+        outs = compress(sorted({c.src[1] for c in s.connections if c.src[0] == fmu}, key=natural_key))
+        return (f"{fmu} is {paths[fmu].name}, swapped by {spec.swapped_by}; a replacement needs "
+                f"the variables the system connects: inputs {', '.join(ins) or '(none)'}, "
+                f"outputs {', '.join(outs) or '(none)'}")
+
+    def lookup(ref: tuple[str, str], key: str, role: str | None, file: str | None = None):
         fmu, var = ref
         info = models[fmu]
         v = info.variables.get(var)
@@ -211,7 +238,8 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
                 cands = list(info.variables)
             expected = f"{'an ' + role if role else 'a variable'} of {fmu} ({paths[fmu].name})"
             raise s.error(key, f"unknown variable {var!r} of FMU {fmu!r}", expected,
-                          suggest(var, cands) or suggest(var, info.variables) or None)
+                          suggest(var, cands) or suggest(var, info.variables) or swap_hint(fmu),
+                          file=file)
         return v
 
     def live(*refs) -> bool:
@@ -220,46 +248,86 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
     conns = []
     for cn in s.connections:
         vs = vd = None
+        f = cn.file or None
         if live(cn.src):
-            vs = lookup(cn.src, f"{cn.key}.from", "output")
+            vs = lookup(cn.src, f"{cn.key}.from", "output", f)
             if vs.causality != "output":
                 raise s.error(f"{cn.key}.from",
                               f'"{cn.src[0]}.{cn.src[1]}" is {_a(vs.causality)}',
-                              "an output (a connection goes from an output to an input)")
+                              "an output (a connection goes from an output to an input)", file=f)
         if live(cn.dst):
-            vd = lookup(cn.dst, f"{cn.key}.to", "input")
+            vd = lookup(cn.dst, f"{cn.key}.to", "input", f)
             if vd.causality != "input":
                 raise s.error(f"{cn.key}.to", f'"{cn.dst[0]}.{cn.dst[1]}" is {_a(vd.causality)}',
-                              "an input (a connection goes from an output to an input)")
+                              "an input (a connection goes from an output to an input)", file=f)
         if vs is None or vd is None:
             continue  # one side skipped (missing="skip")
         if vs.type != vd.type:
             raise s.error(f"{cn.key}.to", f'"{cn.dst[0]}.{cn.dst[1]}" is {vd.type} but '
                           f'"{cn.src[0]}.{cn.src[1]}" is {vs.type}',
-                          f"an input of type {vs.type}")
+                          f"an input of type {vs.type}", file=f)
         if vs.type == "String":
             raise s.error(cn.key, "String connections are not supported",
-                          "a Real, Integer or Boolean connection")
+                          "a Real, Integer or Boolean connection", file=f)
         conns.append(cn)
+
+    # the system's observations of a swapped instance that the new FMU does not have
+    absent = {r for r in s.optional_refs if live(r) and r[1] not in models[r[0]].variables}
+    notes: list[str] = []
+    if absent:
+        s, notes = _without_observations(s, absent, paths)
     for ref, key in s.record:
         if live(ref):
-            v = lookup(ref, key, None)
+            v = lookup(ref, key, None, s.record_files.get(ref))
             if v.type == "String":
-                raise s.error(key, f"{ref[0]}.{ref[1]} is a String", "a numeric variable")
+                raise s.error(key, f"{ref[0]}.{ref[1]} is a String", "a numeric variable",
+                              file=s.record_files.get(ref))
     for k, refs in s.metrics.items():
         if k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(refs)):
             for ref in refs:
                 if live(ref):
-                    lookup(ref, f"metrics.{k}", None)
+                    lookup(ref, f"metrics.{k}", None, s.metric_files.get(k))
 
-    res = ResolvedScenario(s, paths, models, skipped)
+    res = ResolvedScenario(s, paths, models, skipped, notes)
     if skipped:
         s = _without(s, skipped, conns)
         res.scenario = s
     cycle = find_algebraic_loop(s.connections, {n: m.feedthrough for n, m in models.items()})
     if cycle:
-        raise AlgebraicLoopError(s.source, cycle)
+        raise _loop_error(s, cycle)
     return res
+
+
+def _loop_error(s: Scenario, cycle: list[tuple[str, str]]) -> AlgebraicLoopError:
+    """The loop error, naming the connections on the cycle and the file(s) declaring them."""
+    on_cycle = [cn for cn in s.connections
+                if any(cycle[i] == cn.src and cycle[(i + 1) % len(cycle)] == cn.dst
+                       for i in range(len(cycle)))]
+    files = list(dict.fromkeys(cn.file or s.source for cn in on_cycle))
+    if len(files) == 1:
+        keys = list(dict.fromkeys(cn.key for cn in on_cycle))
+        return AlgebraicLoopError(files[0], cycle, ", ".join(keys) or "connections")
+    where = "; ".join(f"{cn.key} of {cn.file or s.source}" for cn in on_cycle)
+    return AlgebraicLoopError(s.source, cycle, f"connections ({where})")
+
+
+def _without_observations(s: Scenario, absent: set, paths) -> tuple[Scenario, list[str]]:
+    """Drop recorded variables and metrics of the system that a swapped FMU does not have."""
+    notes = []
+    for fmu in sorted({r[0] for r in absent}):
+        names = compress(sorted((r[1] for r in absent if r[0] == fmu), key=natural_key))
+        notes.append(f"{fmu} is {paths[fmu].name} (swapped by {s.fmus[fmu].swapped_by}), which "
+                     f"has no {', '.join(names)}: the system's recording and metrics of these "
+                     "are left out")
+    record = [(r, k) for r, k in s.record if r not in absent]
+    metrics = {}
+    for k, v in s.metrics.items():
+        if (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))) and any(r in absent for r in v):
+            notes.append(f"metric signal {k} left out (it reads {v[0][0]})")
+            continue
+        metrics[k] = v
+    return replace(s, record=record, metrics=metrics,
+                   metric_files={k: f for k, f in s.metric_files.items() if k in metrics}), notes
 
 
 def _a(causality: str) -> str:

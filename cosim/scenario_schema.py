@@ -1,9 +1,19 @@
-"""The scenario file format: its keys, the :class:`Scenario` it becomes, and its checks.
+"""The scenario, system and parameter-set formats: their keys, the :class:`Scenario` they
+become, and their checks. The format reference for users is ``docs/scenarios.md``.
 
-:func:`scenario_from_dict` checks a parsed TOML table against the schema without touching
-FMUs (types, unknown keys with suggestions, unknown FMU instance names, ranges, inputs
-connected twice); every mistake is a :class:`ScenarioError` naming the file, the key and
-what was expected. The format itself is described in :mod:`cosim.scenario`.
+A **system** file (``cosim/systems/<name>.toml``) declares a closed loop once: its FMU
+instances with default parameters, connections, recorded variables, metrics and limits (the
+system structure of SSP 1.0, libcosim's ``system_structure``). A **scenario** names a system
+(``system = "sip-loop"``) and states only what differs: times, parameter overrides, component
+swaps, removed or inserted components, extra connections, record and metric changes. A
+**parameter set** file (``cosim/systems/parameters/<name>.toml``, the idea of SSP's .ssv) is a
+named table of parameter values that an instance of a system or a scenario applies by name.
+A scenario without ``system`` is self-contained (its own [fmus] and [[connections]]).
+
+:func:`scenario_from_dict` composes the layers in a fixed order and checks each against the
+schema without touching FMUs (types, unknown keys with suggestions, unknown FMU instance
+names, ranges, inputs connected twice); every mistake is a :class:`ScenarioError` naming the
+file of the layer (system, parameter set or scenario), the key and what was expected.
 """
 
 from __future__ import annotations
@@ -12,30 +22,57 @@ import difflib
 import json
 import math
 import re
+import tomllib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .limits import LIMIT_KEYS, Limits
 
 DEFAULT_FMU_DIR = "build/fmus"
 COUPLINGS = ("gauss-seidel", "jacobi")
+SYSTEM_DIR = Path(__file__).parent / "systems"
+PARAMETER_SET_DIR = SYSTEM_DIR / "parameters"
 
 TOP_KEYS = {
+    "system": 'a system: the name of a shipped one (cosim/systems/<name>.toml) or a path '
+              'relative to this file, e.g. system = "sip-loop"',
     "name": "a string",
     "description": "a string",
     "start_time": "a number of seconds (default 0)",
     "stop_time": "a positive number of seconds",
-    "step_size": "a positive number of seconds (default 0.001)",
+    "step_size": "a positive number of seconds (default: the system's, else 0.001)",
     "coupling": 'one of "gauss-seidel", "jacobi"',
     "fmu_dir": 'a folder, relative to the working directory (default "build/fmus")',
-    "fmus": "a table of FMU instances: [fmus.<name>] with file = ...",
+    "remove": "an array of the system's FMU instances to leave out, e.g. [\"disturbance\"]",
+    "fmus": "a table of FMU instances: [fmus.<name>] with file = ... (or overrides of the "
+            "system's instance <name>)",
     "connections": "an array of tables [[connections]] with from = ..., to = ...",
+    "insert": "an array of tables [[insert]] with fmu = ..., between = [a, b] or at = ..., "
+              "input = ..., output = ...",
     "record": "a table with variables = [...] and interval = k",
     "metrics": "a table of metric signals and settings",
     "limits": "a table with q_deg, qd_deg_s, tau_nm (7 values each)",
 }
+SCENARIO_ONLY_KEYS = ("system", "name", "start_time", "stop_time", "remove", "insert")
+SYSTEM_KEYS = {k: v for k, v in TOP_KEYS.items() if k not in SCENARIO_ONLY_KEYS or k == "name"}
 FMU_KEYS = {"file": "an FMU file name", "parameters": "a table of parameter and start values",
-            "description": "a string"}
+            "parameter_sets": "a parameter set name or path, or an array of them",
+            "description": "a string",
+            "inherit_parameters": "true or false: keep the system's parameters of this instance "
+                                  "(default true)"}
+PARAMETER_SET_KEYS = {"description": "a string",
+                      "parameters": 'a table of parameter values such as { "m[9]" = 0.186 }'}
+RECORD_KEYS = {"variables": "an array of variable names", "interval": "a positive integer",
+               "exclude": "an array of the system's recorded variables to leave out"}
+INSERT_KEYS = {"fmu": "the inserted instance (declared under [fmus.<name>] of this scenario)",
+               "between": 'two instances ["from", "to"]: every connection from the first to '
+                          "the second is cut",
+               "at": 'inputs "<fmu>.<input>[a..b]" whose connections are cut (or an array)',
+               "input": 'inputs of the inserted FMU, "<fmu>.<input>[a..b]" (or an array), one '
+                        "per cut connection",
+               "output": 'outputs of the inserted FMU, "<fmu>.<output>[a..b]" (or an array), '
+                         "one per cut connection"}
 
 # metric signals (name -> number of scalars) and settings; cosim.metrics uses the same names
 METRIC_SIGNALS = {
@@ -58,6 +95,8 @@ METRIC_SETTINGS = {
 
 SIGNAL_SETTINGS = ("tool_reference",)  # settings that may name variables
 
+Ref = tuple[str, str]  # (fmu instance, scalar variable name)
+
 
 def _is_refs(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(r, tuple) for r in v)
@@ -77,7 +116,8 @@ _RANGE = re.compile(r"(\d+)\.\.(\d+)")
 
 
 class ScenarioError(ValueError):
-    """A mistake in a scenario file: names the file, the key and what was expected."""
+    """A mistake in a scenario, system or parameter-set file: names the file, the key and what
+    was expected."""
 
     def __init__(self, file: str, key: str, message: str, expected: str | None = None,
                  hint: str | None = None):
@@ -91,7 +131,6 @@ class ScenarioError(ValueError):
         super().__init__(text)
 
 
-
 # ------------------------------------------------------------------ data classes
 
 
@@ -99,7 +138,8 @@ class ScenarioError(ValueError):
 class Connection:
     src: tuple[str, str]  # (fmu, variable)
     dst: tuple[str, str]
-    key: str              # e.g. "connections[3]"
+    key: str              # e.g. "connections[3]", in the file `file`
+    file: str = field(default="", compare=False)  # the file that declares it ("" = scenario)
 
     def __str__(self) -> str:
         return f"{self.src[0]}.{self.src[1]} -> {self.dst[0]}.{self.dst[1]}"
@@ -112,6 +152,9 @@ class FmuSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     parameter_keys: dict[str, str] = field(default_factory=dict)  # scalar name -> key
     description: str = ""
+    parameter_files: dict[str, str] = field(default_factory=dict)  # scalar name -> its file
+    origin: str = ""       # the file whose `file = ...` is used ("" = the scenario)
+    swapped_by: str = ""   # "<scenario>: fmus.<name>.file" when a scenario replaced the system's
 
 
 @dataclass
@@ -133,14 +176,21 @@ class Scenario:
     record_interval: int
     metrics: dict[str, Any]                    # signals expanded to lists of (fmu, var)
     limits: Limits
+    system: str = ""                           # the system file ("" = self-contained)
+    layers: list[str] = field(default_factory=list)  # every file it was composed of
+    record_files: dict[Ref, str] = field(default_factory=dict)  # recorded var -> its file
+    metric_files: dict[str, str] = field(default_factory=dict)  # metric key -> its file
+    # variables the *system* records or evaluates on an instance the scenario swapped: kept
+    # when the new FMU has them, dropped (with a note) when it has not
+    optional_refs: frozenset = frozenset()
 
     @property
     def n_steps(self) -> int:
         return int(round((self.stop_time - self.start_time) / self.step_size))
 
     def error(self, key: str, message: str, expected: str | None = None,
-              hint: str | None = None) -> ScenarioError:
-        return ScenarioError(self.source, key, message, expected, hint)
+              hint: str | None = None, file: str | None = None) -> ScenarioError:
+        return ScenarioError(file or self.source, key, message, expected, hint)
 
     def to_dict(self) -> dict:
         """Everything the run used, with vectors expanded (written as scenario.resolved.json)."""
@@ -180,7 +230,7 @@ def _typename(v: Any) -> str:
     if isinstance(v, str):
         return "a string"
     if isinstance(v, list):
-        return "an array"
+        return f"an array of {len(v)} {'entry' if len(v) == 1 else 'entries'}"
     if isinstance(v, dict):
         return "a table"
     return type(v).__name__
@@ -222,8 +272,14 @@ def split_ref(ref: str) -> tuple[str, str]:
 
 
 class _Checker:
-    def __init__(self, source: str):
+    """Type checks for one file; every error names that file."""
+
+    def __init__(self, source: str, top_keys: dict[str, str] = TOP_KEYS):
         self.source = source
+        self.top_keys = top_keys
+        self.over_system = False  # a scenario that names a system
+        p = Path(source)
+        self.dir = p.parent if p.suffix == ".toml" else Path.cwd()  # for relative paths
 
     def err(self, key: str, message: str, expected: str | None = None, hint: str | None = None):
         return ScenarioError(self.source, key, message, expected, hint)
@@ -247,13 +303,25 @@ class _Checker:
             raise self.err(key, f"{_show(v)} is {_typename(v)}", expected)
         return v
 
+    def strings(self, v: Any, key: str, expected: str) -> list[str]:
+        """A string or an array of strings, as a list."""
+        if isinstance(v, str):
+            return [v]
+        if not isinstance(v, list):
+            raise self.err(key, f"{_show(v)} is {_typename(v)}", expected)
+        for i, x in enumerate(v, start=1):
+            self.string(x, f"{key}[{i}]", expected)
+        return v
+
     def keys(self, d: dict, allowed: dict[str, str], prefix: str) -> None:
         for k in d:
             if k not in allowed:
                 s = suggest(k, allowed)
-                if prefix and k in TOP_KEYS:
+                if prefix and k in self.top_keys:
                     s = (f"{k} is a top-level key: in TOML it belongs to the table above it "
                          "unless written before the first [table] header")
+                elif not prefix and k in TOP_KEYS and k in SCENARIO_ONLY_KEYS:
+                    s = f"{k} belongs in a scenario file"
                 raise self.err(f"{prefix}{k}", "unknown key",
                                "one of " + ", ".join(allowed), s or None)
 
@@ -268,19 +336,98 @@ class _Checker:
         if fmu not in fmus:
             s = suggest(fmu, fmus)
             raise self.err(key, f"{_show(spec)}: unknown FMU {fmu!r}",
-                           "one of the instances declared under [fmus]: " + ", ".join(fmus),
-                           s or None)
+                           ("one of the instances of the system and of [fmus]: "
+                            if self.over_system else "one of the instances declared under "
+                            "[fmus]: ") + ", ".join(fmus), s or None)
         return [(fmu, n) for n in names]
 
+    def ref_list(self, v: Any, key: str, fmus: dict, expected: str) -> list[tuple[str, str]]:
+        """A reference or an array of references, expanded and concatenated."""
+        specs = [v] if isinstance(v, str) else v
+        if not isinstance(specs, list):
+            raise self.err(key, f"{_show(v)} is {_typename(v)}", expected)
+        out: list[tuple[str, str]] = []
+        for i, s in enumerate(specs, start=1):
+            out += self.refs(s, key if isinstance(v, str) else f"{key}[{i}]", fmus, expected)
+        return out
 
-# ------------------------------------------------------------------ the schema checks
+    def find_file(self, ref: Any, key: str, kind: str, shipped: Path) -> Path:
+        """A shipped ``<shipped>/<name>.toml`` by name, or a path relative to this file."""
+        self.string(ref, key, f"the name of a shipped {kind} or a path to a {kind} TOML file")
+        names = sorted(p.stem for p in shipped.glob("*.toml"))
+        if "/" in ref or ref.endswith(".toml"):
+            p = Path(ref)
+            p = p if p.is_absolute() else self.dir / p
+            if not p.is_file():
+                raise self.err(key, f"{_show(ref)}: {p} does not exist",
+                               f"a {kind} TOML file (relative to {self.dir}) or the name of a "
+                               f"shipped {kind}: " + ", ".join(names))
+            return p
+        p = shipped / f"{ref}.toml"
+        if not p.is_file():
+            raise self.err(key, f"no such {kind} {ref!r}", f"one of {', '.join(names)} "
+                           f"(cosim/{shipped.relative_to(SYSTEM_DIR.parent)}/<name>.toml) or a "
+                           "path ending in .toml", suggest(ref, names) or None)
+        return p
+
+
+def read_toml(path: Path) -> tuple[dict, str]:
+    """The table and the text of a TOML file; a syntax error names the file."""
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(str(path), "(file)", f"cannot be read: {e.strerror or e}") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(str(path), "(syntax)", f"not valid TOML: {e}") from None
+
+
+# ------------------------------------------------------------------ composition
+
+
+@dataclass
+class _Layers:
+    """The scenario under construction: the system's sections, then the scenario's on top."""
+
+    fmus: dict[str, FmuSpec] = field(default_factory=dict)
+    connections: list[Connection] = field(default_factory=list)
+    dst_by: dict[Ref, Connection] = field(default_factory=dict)
+    record: list[tuple[Ref, str]] = field(default_factory=list)
+    record_files: dict[Ref, str] = field(default_factory=dict)
+    interval: int = 1
+    metrics: dict[str, Any] = field(default_factory=dict)
+    metric_files: dict[str, str] = field(default_factory=dict)
+    limits: dict[str, tuple] = field(default_factory=dict)
+    limit_layers: list[str] = field(default_factory=list)
+    settings: dict[str, tuple[Any, str, str]] = field(default_factory=dict)  # key -> (v, file, key)
+    layers: list[str] = field(default_factory=list)
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
                        default_name: str = "scenario") -> Scenario:
-    """Schema-check a decoded scenario table; the sections in the order of the file format."""
+    """Schema-check a decoded scenario table and compose it with its system (if it names one):
+    system sections first, then the scenario's, in the order of the file format."""
     c = _Checker(source)
     c.keys(data, TOP_KEYS, "")
+    L = _Layers()
+    system_file = ""
+    if "system" in data:
+        c.over_system = True
+        path = c.find_file(data["system"], "system", "system", SYSTEM_DIR)
+        system_file = str(path)
+        sdata, _ = read_toml(path)
+        cs = _Checker(system_file, SYSTEM_KEYS)
+        cs.keys(sdata, SYSTEM_KEYS, "")
+        cs.string(sdata.get("name", path.stem), "name")
+        cs.string(sdata.get("description", ""), "description")
+        L.layers.append(system_file)
+        _settings(cs, sdata, L)
+        _fmu_layer(cs, sdata, L, overlay=False)
+        _connections(cs, sdata.get("connections", []), L)
+        _record(cs, sdata, L)
+        _metrics(cs, sdata, L)
+        _limits(cs, sdata, L, "system")
     name = c.string(data.get("name", default_name), "name")
     description = c.string(data.get("description", ""), "description")
     if "stop_time" not in data:
@@ -291,35 +438,129 @@ def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
     if stop <= start:
         raise c.err("stop_time", f"{stop} is not after start_time = {start}",
                     "a stop time greater than start_time")
-    h = c.number(data.get("step_size", 0.001), "step_size", positive=True,
-                 expected="a positive number of seconds, e.g. step_size = 0.001")
+    _settings(c, data, L)
+    h, h_file, h_key = L.settings.get("step_size", (0.001, source, "step_size"))
     n = (stop - start) / h
     if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-        raise c.err("step_size", f"{h} does not divide stop_time - start_time = {stop - start}",
-                    "a communication step that divides the simulated interval")
-    coupling = c.string(data.get("coupling", "gauss-seidel"), "coupling", TOP_KEYS["coupling"])
-    if coupling not in COUPLINGS:
-        raise c.err("coupling", f"{_show(coupling)} is not a coupling scheme", TOP_KEYS["coupling"],
-                    suggest(coupling, COUPLINGS) or None)
-    fmu_dir = c.string(data.get("fmu_dir", DEFAULT_FMU_DIR), "fmu_dir", TOP_KEYS["fmu_dir"])
+        raise ScenarioError(h_file, h_key, f"{h} does not divide stop_time - start_time = "
+                            f"{stop - start}", "a communication step that divides the simulated "
+                            "interval")
+    coupling = L.settings.get("coupling", ("gauss-seidel",))[0]
+    fmu_dir = L.settings.get("fmu_dir", (DEFAULT_FMU_DIR,))[0]
 
-    fmus = _fmu_instances(c, data)
-    conns = _connections(c, data, fmus)
-    rec, interval = _record(c, data, fmus)
-    metrics = _metrics(c, data, fmus)
-    limits = _limits(c, data)
+    L.layers.append(source)
+    if system_file:
+        _remove(c, data.get("remove", []), L)
+    elif "remove" in data or "insert" in data:
+        k = "remove" if "remove" in data else "insert"
+        raise c.err(k, "needs a system", 'system = "<name>" naming the system whose instances '
+                    "it removes or rewires")
+    new = _fmu_layer(c, data, L, overlay=bool(system_file))
+    if not L.fmus:
+        raise c.err("fmus", "no FMU declared", "at least one [fmus.<name>] table with file = ...")
+    _connections(c, data.get("connections", []), L)
+    _insert(c, data.get("insert", []), L, new)
+    _record(c, data, L, overlay=bool(system_file))
+    _metrics(c, data, L, overlay=bool(system_file))
+    _limits(c, data, L, "scenario")
+
+    lim = L.limits
+    lim_source = (" and ".join(L.limit_layers) + " [limits]") if lim else Limits().source
+    optional = set()
+    swapped = {n for n, f in L.fmus.items() if f.swapped_by}
+    for ref, f in L.record_files.items():
+        if ref[0] in swapped and f == system_file:
+            optional.add(ref)
+    for k, f in L.metric_files.items():
+        v = L.metrics.get(k)
+        if f == system_file and (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))):
+            optional |= {r for r in v if r[0] in swapped}
+    layers = list(dict.fromkeys(L.layers))
     return Scenario(name=name, description=description, source=source, text=text,
                     stop_time=stop, start_time=start, step_size=h, coupling=coupling,
-                    fmu_dir=fmu_dir, fmus=fmus, connections=conns, record=rec,
-                    record_interval=interval, metrics=metrics, limits=limits)
+                    fmu_dir=fmu_dir, fmus=L.fmus, connections=L.connections, record=L.record,
+                    record_interval=L.interval, metrics=L.metrics,
+                    limits=Limits(**lim, source=lim_source), system=system_file,
+                    layers=layers, record_files=L.record_files, metric_files=L.metric_files,
+                    optional_refs=frozenset(optional))
 
 
-def _fmu_instances(c: _Checker, data: dict) -> dict[str, FmuSpec]:
-    """[fmus.<name>] tables: file, parameters (range keys expanded), description."""
+def _settings(c: _Checker, data: dict, L: _Layers) -> None:
+    """step_size, coupling, fmu_dir: the scenario's value over the system's."""
+    if "step_size" in data:
+        h = c.number(data["step_size"], "step_size", positive=True,
+                     expected="a positive number of seconds, e.g. step_size = 0.001")
+        L.settings["step_size"] = (h, c.source, "step_size")
+    if "coupling" in data:
+        coupling = c.string(data["coupling"], "coupling", TOP_KEYS["coupling"])
+        if coupling not in COUPLINGS:
+            raise c.err("coupling", f"{_show(coupling)} is not a coupling scheme",
+                        TOP_KEYS["coupling"], suggest(coupling, COUPLINGS) or None)
+        L.settings["coupling"] = (coupling, c.source, "coupling")
+    if "fmu_dir" in data:
+        L.settings["fmu_dir"] = (c.string(data["fmu_dir"], "fmu_dir", TOP_KEYS["fmu_dir"]),
+                                 c.source, "fmu_dir")
+
+
+def _parameter_values(c: _Checker, raw: Any, prefix: str, expected_table: str):
+    """A parameter table: [(scalar name, value, key)], range keys expanded."""
+    raw_p = c.table(raw, prefix, expected_table)
+    out: list[tuple[str, Any, str]] = []
+    seen: dict[str, str] = {}
+    for pname, val in raw_p.items():
+        pkey = f'{prefix}."{pname}"'
+        try:
+            names = expand_name(pname)
+        except ValueError as e:
+            raise c.err(pkey, str(e), "a variable name such as q0[1] or q0[1..9]") from None
+        if _RANGE.search(pname):
+            if not isinstance(val, list) or len(val) != len(names):
+                raise c.err(pkey, f"{_show(val)} is {_typename(val)}",
+                            f"an array of {len(names)} values")
+            vals = val
+        else:
+            if isinstance(val, (list, dict)):
+                raise c.err(pkey, f"{_show(val)} is {_typename(val)}",
+                            f'a single value (write "{pname}[1..n]" = [...] for a vector)')
+            vals = [val]
+        for nm, v in zip(names, vals):
+            if isinstance(v, (list, dict)) or (isinstance(v, float) and not math.isfinite(v)):
+                raise c.err(pkey, f"{_show(v)} is {_typename(v)}",
+                            "a finite number, a boolean or a string")
+            if nm in seen:
+                raise c.err(pkey, f"{nm} is set twice (also by {seen[nm]})",
+                            "each parameter set once")
+            seen[nm] = pkey
+            out.append((nm, v, pkey))
+    return out
+
+
+def load_parameter_set(ref: str, c: _Checker, key: str) -> tuple[Path, list[tuple[str, Any, str]]]:
+    """A parameter set file named from ``key`` of ``c``'s file: its path and its values."""
+    path = c.find_file(ref, key, "parameter set", PARAMETER_SET_DIR)
+    data, _ = read_toml(path)
+    cp = _Checker(str(path), PARAMETER_SET_KEYS)
+    cp.keys(data, PARAMETER_SET_KEYS, "")
+    cp.string(data.get("description", ""), "description")
+    if "parameters" not in data:
+        raise cp.err("parameters", "missing", 'a [parameters] table such as "m[9]" = 0.186')
+    return path, _parameter_values(cp, data["parameters"], "parameters",
+                                   'a table such as { "m[9]" = 0.186 }')
+
+
+def _fmu_file(c: _Checker, v: Any, key: str) -> str:
+    """An FMU file: in fmu_dir, absolute, or (starting with ./ or ../) relative to this file."""
+    f = c.string(v, key, 'an FMU file name, e.g. file = "Sensors.fmu"')
+    if f.startswith(("./", "../")):
+        return str((c.dir / f).resolve())
+    return f
+
+
+def _fmu_layer(c: _Checker, data: dict, L: _Layers, overlay: bool) -> list[str]:
+    """[fmus.<name>] tables: new instances, or (in a scenario over a system) overrides of the
+    system's: a new file (swap), parameter sets, parameters. Returns the new instance names."""
     raw_fmus = c.table(data.get("fmus", {}), "fmus", TOP_KEYS["fmus"])
-    if not raw_fmus:
-        raise c.err("fmus", "no FMU declared", "at least one [fmus.<name>] table with file = ...")
-    fmus: dict[str, FmuSpec] = {}
+    new: list[str] = []
     for fname, spec in raw_fmus.items():
         key = f"fmus.{fname}"
         if not _FMU_NAME.match(fname):
@@ -327,52 +568,78 @@ def _fmu_instances(c: _Checker, data: dict) -> dict[str, FmuSpec]:
                         "letters, digits and underscores, not starting with a digit")
         spec = c.table(spec, key, "a table with file = ...")
         c.keys(spec, FMU_KEYS, key + ".")
-        if "file" not in spec:
-            raise c.err(key + ".file", "missing", 'an FMU file name, e.g. file = "Sensors.fmu"')
-        file = c.string(spec["file"], key + ".file", "an FMU file name")
-        params: dict[str, Any] = {}
-        pkeys: dict[str, str] = {}
-        raw_p = c.table(spec.get("parameters", {}), key + ".parameters",
-                        'a table such as { "m[9]" = 0.186 }')
-        for pname, val in raw_p.items():
-            pkey = f'{key}.parameters."{pname}"'
-            try:
-                names = expand_name(pname)
-            except ValueError as e:
-                raise c.err(pkey, str(e), "a variable name such as q0[1] or q0[1..9]") from None
-            if _RANGE.search(pname):
-                if not isinstance(val, list) or len(val) != len(names):
-                    raise c.err(pkey, f"{_show(val)} is {_typename(val)}"
-                                + (f" of {len(val)} values" if isinstance(val, list) else ""),
-                                f"an array of {len(names)} values")
-                vals = val
-            else:
-                if isinstance(val, (list, dict)):
-                    raise c.err(pkey, f"{_show(val)} is {_typename(val)}",
-                                f'a single value (write "{pname}[1..n]" = [...] for a vector)')
-                vals = [val]
-            for nm, v in zip(names, vals):
-                if isinstance(v, (list, dict)) or (isinstance(v, float) and not math.isfinite(v)):
-                    raise c.err(pkey, f"{_show(v)} is {_typename(v)}",
-                                "a finite number, a boolean or a string")
-                if nm in params:
-                    raise c.err(pkey, f"{nm} is set twice (also by {pkeys[nm]})",
-                                "each parameter set once")
-                params[nm] = v
-                pkeys[nm] = pkey
-        fmus[fname] = FmuSpec(fname, file, params, pkeys,
-                              c.string(spec.get("description", ""), key + ".description"))
-    return fmus
+        inherited = fname in L.fmus
+        if "inherit_parameters" in spec and not inherited:
+            raise c.err(key + ".inherit_parameters", "only for an instance of the system",
+                        "an instance the system declares: " + ", ".join(L.fmus)
+                        if overlay else "a scenario that names a system")
+        if inherited:
+            fs = L.fmus[fname]
+            if spec.get("inherit_parameters", True) is False:
+                fs.parameters, fs.parameter_keys, fs.parameter_files = {}, {}, {}
+            elif not isinstance(spec.get("inherit_parameters", True), bool):
+                raise c.err(key + ".inherit_parameters",
+                            f"{_show(spec['inherit_parameters'])} is "
+                            f"{_typename(spec['inherit_parameters'])}", "true or false")
+            if "file" in spec:
+                f = _fmu_file(c, spec["file"], key + ".file")
+                if f != fs.file:
+                    fs.swapped_by = f"{c.source}: {key}.file"
+                fs.file, fs.origin = f, c.source
+        else:
+            if "file" not in spec:
+                hint = (f"the system has no instance {fname!r}; its instances: "
+                        + ", ".join(L.fmus) + (f"; {suggest(fname, L.fmus)}"
+                                               if suggest(fname, L.fmus) else "")) if overlay else None
+                raise c.err(key + ".file", "missing", 'an FMU file name, e.g. file = "Sensors.fmu"',
+                            hint)
+            fs = FmuSpec(fname, _fmu_file(c, spec["file"], key + ".file"), origin=c.source)
+            L.fmus[fname] = fs
+            new.append(fname)
+        if "description" in spec:
+            fs.description = c.string(spec["description"], key + ".description")
+        values: list[tuple[str, Any, str, str]] = []
+        if "parameter_sets" in spec:
+            refs = c.strings(spec["parameter_sets"], key + ".parameter_sets",
+                             'a parameter set name or path, or an array of them, e.g. '
+                             'parameter_sets = ["experiment-gains"]')
+            for i, ref in enumerate(refs, start=1):
+                k = key + ".parameter_sets" + (f"[{i}]" if isinstance(spec["parameter_sets"], list)
+                                               else "")
+                path, vals = load_parameter_set(ref, c, k)
+                L.layers.append(str(path))
+                values += [(n, v, pk, str(path)) for n, v, pk in vals]
+        if "parameters" in spec:
+            values += [(n, v, pk, c.source) for n, v, pk in
+                       _parameter_values(c, spec["parameters"], key + ".parameters",
+                                         'a table such as { "m[9]" = 0.186 }')]
+        for n, v, pk, f in values:  # later layers override earlier ones, scalar by scalar
+            fs.parameters[n] = v
+            fs.parameter_keys[n] = pk
+            fs.parameter_files[n] = f
+    return new
 
 
-def _connections(c: _Checker, data: dict, fmus: dict[str, FmuSpec]) -> list[Connection]:
+def _add_connection(c: _Checker, L: _Layers, cn: Connection, key: str) -> None:
+    s, d = cn.src, cn.dst
+    if s[0] == d[0] and s[1] == d[1]:
+        raise c.err(f"{key}.to", f"{d[0]}.{d[1]} is connected to itself", "an input of an FMU")
+    if d in L.dst_by:
+        other = L.dst_by[d]
+        where = other.key if other.file == c.source else f"{other.key} of {other.file}"
+        raise c.err(f"{key}.to", f'input "{d[0]}.{d[1]}" is already connected by {where}',
+                    "each input connected at most once",
+                    None if other.file == c.source else
+                    "to rewire a system connection, remove the component or [[insert]] one")
+    L.dst_by[d] = cn
+    L.connections.append(cn)
+
+
+def _connections(c: _Checker, raw_conns: Any, L: _Layers) -> None:
     """[[connections]]: from an output to an input, ranges of equal length."""
-    raw_conns = data.get("connections", [])
     if not isinstance(raw_conns, list):
         raise c.err("connections", f"{_show(raw_conns)} is {_typename(raw_conns)}",
                     TOP_KEYS["connections"])
-    conns: list[Connection] = []
-    dst_by: dict[tuple[str, str], str] = {}
     for i, rc in enumerate(raw_conns, start=1):
         key = f"connections[{i}]"
         rc = c.table(rc, key, 'a table { from = "a.y", to = "b.u" }')
@@ -380,94 +647,194 @@ def _connections(c: _Checker, data: dict, fmus: dict[str, FmuSpec]) -> list[Conn
         for k in ("from", "to"):
             if k not in rc:
                 raise c.err(f"{key}.{k}", "missing", f'{k} = "<fmu>.<variable>"')
-        src = c.refs(rc["from"], f"{key}.from", fmus, '"<fmu>.<output>", e.g. "plant.q[1..9]"')
-        dst = c.refs(rc["to"], f"{key}.to", fmus, '"<fmu>.<input>", e.g. "sensors.q[1..9]"')
+        src = c.refs(rc["from"], f"{key}.from", L.fmus, '"<fmu>.<output>", e.g. "plant.q[1..9]"')
+        dst = c.refs(rc["to"], f"{key}.to", L.fmus, '"<fmu>.<input>", e.g. "sensors.q[1..9]"')
         if len(src) != len(dst):
             raise c.err(key, f"from has {len(src)} variables, to has {len(dst)}",
                         "ranges of equal length on both sides")
         for s, d in zip(src, dst):
-            if s[0] == d[0] and s[1] == d[1]:
-                raise c.err(f"{key}.to", f"{d[0]}.{d[1]} is connected to itself",
-                            "an input of an FMU")
-            if d in dst_by:
-                raise c.err(f"{key}.to", f'input "{d[0]}.{d[1]}" is already connected by '
-                            f"{dst_by[d]}", "each input connected at most once")
-            dst_by[d] = key
-            conns.append(Connection(s, d, key))
-    return conns
+            _add_connection(c, L, Connection(s, d, key, c.source), key)
 
 
-def _record(c: _Checker, data: dict,
-            fmus: dict[str, FmuSpec]) -> tuple[list[tuple[tuple[str, str], str]], int]:
-    """[record]: the recorded variables (duplicates dropped) and the interval."""
+def _remove(c: _Checker, raw: Any, L: _Layers) -> None:
+    """remove = [...]: instances of the system left out, with everything that touches them."""
+    names = c.strings(raw, "remove", TOP_KEYS["remove"])
+    for i, n in enumerate(names, start=1):
+        if n not in L.fmus:
+            raise c.err(f"remove[{i}]", f"the system has no instance {n!r}",
+                        "one of " + ", ".join(L.fmus), suggest(n, L.fmus) or None)
+    gone = set(names)
+    keep = lambda ref: ref[0] not in gone  # noqa: E731
+    L.fmus = {n: f for n, f in L.fmus.items() if n not in gone}
+    L.connections = [cn for cn in L.connections if keep(cn.src) and keep(cn.dst)]
+    L.dst_by = {cn.dst: cn for cn in L.connections}
+    L.record = [(r, k) for r, k in L.record if keep(r)]
+    L.record_files = {r: f for r, f in L.record_files.items() if keep(r)}
+    for k in list(L.metrics):
+        v = L.metrics[k]
+        if (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))) and not all(map(keep, v)):
+            del L.metrics[k]
+            del L.metric_files[k]
+
+
+def _insert(c: _Checker, raw: Any, L: _Layers, new: list[str]) -> None:
+    """[[insert]]: cut connections (between two instances, or into given inputs) and route
+    each through an input and an output of a new instance."""
+    if not isinstance(raw, list):
+        raise c.err("insert", f"{_show(raw)} is {_typename(raw)}", TOP_KEYS["insert"])
+    for i, entry in enumerate(raw, start=1):
+        key = f"insert[{i}]"
+        entry = c.table(entry, key, TOP_KEYS["insert"])
+        c.keys(entry, INSERT_KEYS, key + ".")
+        for k in ("fmu", "input", "output"):
+            if k not in entry:
+                raise c.err(f"{key}.{k}", "missing", INSERT_KEYS[k])
+        x = c.string(entry["fmu"], f"{key}.fmu", INSERT_KEYS["fmu"])
+        if x not in new:
+            raise c.err(f"{key}.fmu", f"{x!r} is not a new instance of this scenario",
+                        "an instance declared under [fmus.<name>] here with file = ... "
+                        "(not one of the system's)", suggest(x, new) or None)
+        if ("between" in entry) == ("at" in entry):
+            raise c.err(key, "needs exactly one of between, at",
+                        'between = ["sensors", "cascade"] or at = "cascade.q_meas[1..9]"')
+        if "between" in entry:
+            pair = entry["between"]
+            if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+                raise c.err(f"{key}.between", f"{_show(pair)} is {_typename(pair)}",
+                            INSERT_KEYS["between"])
+            for j, p in enumerate(pair, start=1):
+                if p not in L.fmus:
+                    raise c.err(f"{key}.between[{j}]", f"unknown FMU {p!r}",
+                                "one of " + ", ".join(L.fmus), suggest(p, L.fmus) or None)
+            cut = [cn for cn in L.connections if cn.src[0] == pair[0] and cn.dst[0] == pair[1]]
+            if not cut:
+                raise c.err(f"{key}.between", f"no connection goes from {pair[0]} to {pair[1]}",
+                            "two instances connected in that direction")
+        else:
+            dsts = c.ref_list(entry["at"], f"{key}.at", L.fmus, INSERT_KEYS["at"])
+            cut = []
+            for d in dsts:
+                if d not in L.dst_by:
+                    raise c.err(f"{key}.at", f"input {d[0]}.{d[1]} is not connected",
+                                "connected inputs (the connections to cut)")
+                cut.append(L.dst_by[d])
+        ins = c.ref_list(entry["input"], f"{key}.input", L.fmus, INSERT_KEYS["input"])
+        outs = c.ref_list(entry["output"], f"{key}.output", L.fmus, INSERT_KEYS["output"])
+        for k, refs in (("input", ins), ("output", outs)):
+            other = next((r for r in refs if r[0] != x), None)
+            if other:
+                raise c.err(f"{key}.{k}", f"{other[0]}.{other[1]} is not a variable of {x}",
+                            f"{k}s of the inserted instance {x}")
+            if len(refs) != len(cut):
+                raise c.err(f"{key}.{k}", f"names {len(refs)} variable(s) for {len(cut)} cut "
+                            f"connection(s) ({', '.join(str(cn) for cn in cut[:3])}"
+                            + (", ..." if len(cut) > 3 else "") + ")",
+                            f"{len(cut)} variable(s) of {x}, in the order of the cut connections")
+        cutset = set(id(cn) for cn in cut)
+        L.connections = [cn for cn in L.connections if id(cn) not in cutset]
+        L.dst_by = {cn.dst: cn for cn in L.connections}
+        for cn, xi, xo in zip(cut, ins, outs):
+            _add_connection(c, L, Connection(cn.src, xi, key, c.source), key)
+            _add_connection(c, L, Connection(xo, cn.dst, key, c.source), key)
+
+
+def _record(c: _Checker, data: dict, L: _Layers, overlay: bool = False) -> None:
+    """[record]: variables added (duplicates dropped), the system's excluded, the interval."""
     raw_rec = c.table(data.get("record", {}), "record", TOP_KEYS["record"])
-    c.keys(raw_rec, {"variables": "an array of variable names", "interval": "a positive integer"},
-           "record.")
-    rec: list[tuple[tuple[str, str], str]] = []
-    seen = set()
+    allowed = RECORD_KEYS if overlay else {k: v for k, v in RECORD_KEYS.items() if k != "exclude"}
+    c.keys(raw_rec, allowed, "record.")
+    seen = {r for r, _ in L.record}
     rv = raw_rec.get("variables", [])
     if not isinstance(rv, list):
         raise c.err("record.variables", f"{_show(rv)} is {_typename(rv)}",
                     'an array such as ["plant.q[1..9]"]')
     for i, spec in enumerate(rv, start=1):
         key = f"record.variables[{i}]"
-        for ref in c.refs(spec, key, fmus, '"<fmu>.<variable>", e.g. "plant.q[1..9]"'):
+        for ref in c.refs(spec, key, L.fmus, '"<fmu>.<variable>", e.g. "plant.q[1..9]"'):
             if ref not in seen:
                 seen.add(ref)
-                rec.append((ref, key))
-    interval = raw_rec.get("interval", 1)
-    if isinstance(interval, bool) or not isinstance(interval, int) or interval < 1:
-        raise c.err("record.interval", f"{_show(interval)} is {_typename(interval)}"
-                    + (" below 1" if isinstance(interval, int) and not isinstance(interval, bool)
-                       else ""),
-                    "a positive integer: record every k-th communication point")
-    return rec, interval
+                L.record.append((ref, key))
+                L.record_files[ref] = c.source
+    if "exclude" in raw_rec:
+        ex = raw_rec["exclude"]
+        if not isinstance(ex, list):
+            raise c.err("record.exclude", f"{_show(ex)} is {_typename(ex)}",
+                        'an array such as ["plant.F_ext[1..2]"]')
+        drop = set()
+        for i, spec in enumerate(ex, start=1):
+            key = f"record.exclude[{i}]"
+            for ref in c.refs(spec, key, L.fmus, '"<fmu>.<variable>" recorded by the system'):
+                if ref not in seen:
+                    raise c.err(key, f"{ref[0]}.{ref[1]} is not recorded",
+                                "a variable the system records",
+                                suggest(f"{ref[0]}.{ref[1]}",
+                                        [f"{f}.{v}" for (f, v), _ in L.record]) or None)
+                drop.add(ref)
+        L.record = [(r, k) for r, k in L.record if r not in drop]
+        L.record_files = {r: f for r, f in L.record_files.items() if r not in drop}
+    if "interval" in raw_rec:
+        interval = raw_rec["interval"]
+        if isinstance(interval, bool) or not isinstance(interval, int) or interval < 1:
+            raise c.err("record.interval", f"{_show(interval)} is {_typename(interval)}"
+                        + (" below 1" if isinstance(interval, int) and not isinstance(interval, bool)
+                           else ""),
+                        "a positive integer: record every k-th communication point")
+        L.interval = interval
 
 
-def _metrics(c: _Checker, data: dict, fmus: dict[str, FmuSpec]) -> dict[str, Any]:
-    """[metrics]: signals expanded to lists of (fmu, var), settings checked."""
+def _metrics(c: _Checker, data: dict, L: _Layers, overlay: bool = False) -> None:
+    """[metrics]: signals expanded to lists of (fmu, var), settings checked; in a scenario over
+    a system, ``key = false`` removes the system's metric."""
     raw_m = c.table(data.get("metrics", {}), "metrics", TOP_KEYS["metrics"])
     allowed = {k: f"a signal of {n} variable(s)" for k, n in METRIC_SIGNALS.items()}
     allowed.update(METRIC_SETTINGS)
     c.keys(raw_m, allowed, "metrics.")
-    metrics: dict[str, Any] = {}
     for k, v in raw_m.items():
         key = f"metrics.{k}"
+        if v is False and overlay:
+            if k not in L.metrics:
+                raise c.err(key, "false removes a metric of the system, which has none here",
+                            "a key the system's [metrics] sets: " + ", ".join(L.metrics))
+            del L.metrics[k]
+            del L.metric_files[k]
+            continue
         if k in METRIC_SIGNALS:
-            refs = c.refs(v, key, fmus, f'"<fmu>.<variable>" with {METRIC_SIGNALS[k]} variable(s)')
+            refs = c.refs(v, key, L.fmus,
+                          f'"<fmu>.<variable>" with {METRIC_SIGNALS[k]} variable(s)')
             if len(refs) != METRIC_SIGNALS[k]:
                 raise c.err(key, f"{_show(v)} names {len(refs)} variable(s)",
                             f"{METRIC_SIGNALS[k]} variable(s)")
-            metrics[k] = refs
+            val: Any = refs
         elif k == "tool_reference":
             if v == "initial":
-                metrics[k] = v
+                val = v
             elif isinstance(v, list) and len(v) == 3:
-                metrics[k] = [c.number(x, key, expected=METRIC_SETTINGS[k]) for x in v]
+                val = [c.number(x, key, expected=METRIC_SETTINGS[k]) for x in v]
             elif isinstance(v, str):
-                refs = c.refs(v, key, fmus, METRIC_SETTINGS[k])
+                refs = c.refs(v, key, L.fmus, METRIC_SETTINGS[k])
                 if len(refs) != 3:
                     raise c.err(key, f"{_show(v)} names {len(refs)} variable(s)", "3 variables")
-                metrics[k] = refs
+                val = refs
             else:
                 raise c.err(key, f"{_show(v)} is {_typename(v)}", METRIC_SETTINGS[k])
         elif k == "fade_time_s":
-            metrics[k] = c.number(v, key, nonneg=True, expected=METRIC_SETTINGS[k])
+            val = c.number(v, key, nonneg=True, expected=METRIC_SETTINGS[k])
         else:
-            metrics[k] = c.number(v, key, positive=True, expected=METRIC_SETTINGS[k])
-    return metrics
+            val = c.number(v, key, positive=True, expected=METRIC_SETTINGS[k])
+        L.metrics[k] = val
+        L.metric_files[k] = c.source
 
 
-def _limits(c: _Checker, data: dict) -> Limits:
-    """[limits]: the limit vectors of Table A.1 unless the scenario gives its own."""
+def _limits(c: _Checker, data: dict, L: _Layers, layer: str) -> None:
+    """[limits]: the limit vectors of Table A.1 unless a layer gives its own."""
     raw_l = c.table(data.get("limits", {}), "limits", TOP_KEYS["limits"])
     c.keys(raw_l, {k: f"{n} numbers" for k, n in LIMIT_KEYS.items()}, "limits.")
-    lim = {}
     for k, v in raw_l.items():
         n_exp = LIMIT_KEYS[k]
         if not isinstance(v, list) or len(v) != n_exp:
             raise c.err(f"limits.{k}", f"{_show(v)} is {_typename(v)}",
                         f"an array of {n_exp} positive numbers")
-        lim[k] = tuple(c.number(x, f"limits.{k}", positive=True,
-                                expected=f"an array of {n_exp} positive numbers") for x in v)
-    return Limits(**lim, source="scenario [limits]" if lim else Limits().source)
+        L.limits[k] = tuple(c.number(x, f"limits.{k}", positive=True,
+                                     expected=f"an array of {n_exp} positive numbers") for x in v)
+    if raw_l:
+        L.limit_layers.append(layer)
