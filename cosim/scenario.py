@@ -1,45 +1,23 @@
-"""Scenario files: parse, check against a schema, resolve against the FMUs.
+"""Scenario files: find, parse, check against the schema, resolve against the FMUs.
 
-A scenario is a TOML file; the shipped ones are ``cosim/scenarios/<name>.toml``::
+The file formats (scenario, system, parameter set: every key, with examples) are described
+in ``docs/scenarios.md``. In short: a **system** (``cosim/systems/<name>.toml``) declares a
+closed loop once (FMU instances with default parameters, connections, record, metrics,
+limits); a **scenario** (``cosim/scenarios/<name>.toml``) names a system with
+``system = "sip-loop"`` and states only what differs (stop time, parameter overrides and
+parameter sets, component swaps, removed or inserted components); a **parameter set**
+(``cosim/systems/parameters/<name>.toml``) is a named table of values for one instance. A
+scenario without ``system`` declares everything itself.
 
-    name = "thesis-stabilization"   # default: the file name
-    description = "..."
-    start_time = 0.0                # s (default 0)
-    stop_time = 10.0                # s, required
-    step_size = 0.001               # s, communication step (default 0.001); divides the run
-    coupling = "gauss-seidel"       # or "jacobi" (default "gauss-seidel")
-    fmu_dir = "build/fmus"          # relative to the working directory (default build/fmus)
-
-    [fmus.plant]                    # one table per FMU instance (name: an identifier)
-    file = "SphericalPendulumRobot.fmu"              # in fmu_dir, or an absolute path
-    parameters = { "m[9]" = 0.186075, "q0[1..3]" = [0.5, -1.5, -1.5] }
-                                    # parameters and input start values; a range key takes
-                                    # an array; numbers for Real, integers for Integer,
-                                    # true/false for Boolean, strings for String
-
-    [[connections]]                 # from an output to an input; one line per connection,
-    from = "plant.q[1..9]"          # vector shorthand a..b on both sides (equal length)
-    to = "sensors.q[1..9]"
-
-    [record]
-    variables = ["plant.q[1..9]"]   # any variables (default: every output of every FMU);
-    interval = 1                    # every k-th communication point (and the last one)
-
-    [metrics]                       # signals (METRIC_SIGNALS) and settings (METRIC_SETTINGS)
-    q = "plant.q[1..9]"             # of cosim.metrics; their variables are recorded too
-    switch = "supervisor.phase"
-
-    [limits]                        # optional; default thesis Table A.1 (cosim.limits)
-    q_deg = [170, 120, 170, 120, 170, 120, 170]
-
-Checking happens in two stages so that every mistake names the file, the key and what was
-expected: :func:`load_scenario` checks the schema without touching FMUs (types, unknown
-keys with suggestions, unknown FMU instance names, ranges, inputs connected twice),
-:func:`resolve` reads the modelDescription.xml of every FMU and checks files (with the
-`cosim build` hint), variables (close matches suggested), causality, types, settable
-parameters and algebraic loops. The schema lives in :mod:`cosim.scenario_schema`, the
-resolving in :mod:`cosim.resolve`; this module finds and loads scenario files and is the
-import path for all of it.
+Checking happens in two stages so that every mistake names the file (scenario, system or
+parameter set), the key and what was expected: :func:`load_scenario` composes the layers and
+checks the schema without touching FMUs (types, unknown keys with suggestions, unknown FMU
+instance names, ranges, inputs connected twice), :func:`resolve` reads the
+modelDescription.xml of every FMU and checks files (with the `cosim build` hint), variables
+(close matches suggested), causality, types, settable parameters and algebraic loops. The
+schema and the composition live in :mod:`cosim.scenario_schema`, the resolving in
+:mod:`cosim.resolve`; this module finds and loads the files and is the import path for all
+of it.
 """
 
 from __future__ import annotations
@@ -50,14 +28,15 @@ from pathlib import Path
 from .resolve import (BUILD_HINT, AlgebraicLoopError, ModelInfo, ResolvedScenario, read_model,
                       resolve, settable)
 from .scenario_schema import (COUPLINGS, DEFAULT_FMU_DIR, FMU_KEYS, METRIC_SETTINGS,
-                              METRIC_SIGNALS, SIGNAL_SETTINGS, TOP_KEYS, Connection, FmuSpec,
-                              Scenario, ScenarioError, expand_name, metric_refs,
-                              scenario_from_dict, split_ref, suggest)
+                              METRIC_SIGNALS, PARAMETER_SET_DIR, SIGNAL_SETTINGS, SYSTEM_DIR,
+                              SYSTEM_KEYS, TOP_KEYS, Connection, FmuSpec, Scenario, ScenarioError,
+                              expand_name, metric_refs, scenario_from_dict, split_ref, suggest)
 
 __all__ = [
     "BUILD_HINT", "COUPLINGS", "DEFAULT_FMU_DIR", "FMU_KEYS", "METRIC_SETTINGS", "METRIC_SIGNALS",
-    "SCENARIO_DIR", "SIGNAL_SETTINGS", "TOP_KEYS", "AlgebraicLoopError", "Connection", "FmuSpec",
-    "ModelInfo", "ResolvedScenario", "Scenario", "ScenarioError", "expand_name", "list_scenarios",
+    "PARAMETER_SET_DIR", "SCENARIO_DIR", "SIGNAL_SETTINGS", "SYSTEM_DIR", "SYSTEM_KEYS", "TOP_KEYS",
+    "AlgebraicLoopError", "Connection", "FmuSpec", "ModelInfo", "ResolvedScenario", "Scenario",
+    "ScenarioError", "expand_name", "list_parameter_sets", "list_scenarios", "list_systems",
     "load_scenario", "metric_refs", "parse_scenario", "read_model", "resolve", "scenario_from_dict",
     "scenario_path", "settable", "split_ref", "suggest",
 ]
@@ -83,8 +62,22 @@ def scenario_path(path_or_name: str | Path) -> Path:
 
 def list_scenarios() -> list[tuple[str, str]]:
     """(name, description) of every shipped scenario, sorted by file name."""
+    return _described(SCENARIO_DIR)
+
+
+def list_systems() -> list[tuple[str, str]]:
+    """(name, description) of every shipped system (``cosim/systems/<name>.toml``)."""
+    return _described(SYSTEM_DIR)
+
+
+def list_parameter_sets() -> list[tuple[str, str]]:
+    """(name, description) of every shipped parameter set (``cosim/systems/parameters/``)."""
+    return _described(PARAMETER_SET_DIR)
+
+
+def _described(folder: Path) -> list[tuple[str, str]]:
     out = []
-    for f in sorted(SCENARIO_DIR.glob("*.toml")):
+    for f in sorted(folder.glob("*.toml")):
         try:
             data = tomllib.loads(f.read_text())
             desc = data.get("description", "")

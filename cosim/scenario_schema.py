@@ -448,7 +448,6 @@ def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
     coupling = L.settings.get("coupling", ("gauss-seidel",))[0]
     fmu_dir = L.settings.get("fmu_dir", (DEFAULT_FMU_DIR,))[0]
 
-    L.layers.append(source)
     if system_file:
         _remove(c, data.get("remove", []), L)
     elif "remove" in data or "insert" in data:
@@ -475,7 +474,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
         v = L.metrics.get(k)
         if f == system_file and (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))):
             optional |= {r for r in v if r[0] in swapped}
-    layers = list(dict.fromkeys(L.layers))
+    layers = list(dict.fromkeys(L.layers + [source]))  # the system, parameter sets, the scenario
     return Scenario(name=name, description=description, source=source, text=text,
                     stop_time=stop, start_time=start, step_size=h, coupling=coupling,
                     fmu_dir=fmu_dir, fmus=L.fmus, connections=L.connections, record=L.record,
