@@ -1,17 +1,18 @@
 """Scenario schema: every mistake names the file, the key and what was expected.
 
-Also the six shipped thesis scenarios: they parse, and whatever can be checked against the
-FMUs that exist in build/fmus (or ``COSIM_TEST_FMU_DIR``) is checked; the checks that
-need the controller FMUs are skipped until those exist.
+For each layer: a self-contained scenario, a system, a parameter set and a scenario over a
+system (remove, swap, insert, overrides), each with bad input and with a run whose numbers
+are checked against the exact solution x_k = (1 + k h)^k x0 of the integrator loop. Also the
+seven shipped thesis scenarios: they parse and resolve against the real FMUs.
 """
 
 from __future__ import annotations
 
 import math
-
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cosim.scenario import (SCENARIO_DIR, ScenarioError, expand_name, list_scenarios,
@@ -259,3 +260,302 @@ def test_shipped_scenario_against_the_fmus(name, request):
     build = BUILD if os.environ.get("COSIM_TEST_FMU_DIR") else request.getfixturevalue("project_fmus")
     r = resolve(load_scenario(name), fmu_dir=build)
     assert "plant" in r.models and not r.missing
+
+
+# ------------------------------------------------------------------ layers: system, parameter set
+
+SYSTEM = """
+# a test system: the integrator under proportional feedback, x_k = (1 + k h)^k x0
+name = "test-loop"
+description = "integrator with a gain in the loop"
+fmu_dir = "@FMU_DIR@"
+[fmus.plant]
+file = "Integrator.fmu"
+parameters = { x0 = 0.5 }
+[fmus.ctrl]
+file = "Gain.fmu"
+parameter_sets = ["gains.toml"]
+[[connections]]
+from = "plant.x"
+to = "ctrl.u"
+[[connections]]
+from = "ctrl.y"
+to = "plant.u"
+[record]
+variables = ["plant.x", "ctrl.y"]
+[limits]
+q_deg = [10, 10, 10, 10, 10, 10, 10]
+"""
+GAINS = """
+description = "the feedback gain"
+[parameters]
+k = -2.0
+"""
+OVER = 'system = "sys.toml"\nstop_time = 1.0\n'
+
+
+@pytest.fixture
+def layered(scenario_file):
+    """``layered(scenario, system=SYSTEM, gains=GAINS)``: writes the three files, returns the
+    scenario's path (the system is sys.toml, the parameter set gains.toml beside it)."""
+
+    def write(text: str = OVER, system: str = SYSTEM, gains: str = GAINS) -> Path:
+        scenario_file(system, "sys.toml")
+        scenario_file(gains, "gains.toml")
+        return scenario_file(text, "scn.toml")
+
+    return write
+
+
+def layer_error(path: Path, *, resolve_too=True) -> ScenarioError:
+    with pytest.raises(ScenarioError) as ei:
+        s = load_scenario(path)
+        if resolve_too:
+            resolve(s)
+    e = ei.value
+    assert str(e).startswith(f"{e.file}: {e.key}: ")
+    return e
+
+
+def test_a_scenario_over_a_system_runs_the_system(layered):
+    from cosim.master import simulate
+
+    path = layered()
+    s = load_scenario(path)
+    d = path.parent
+    assert s.system == str(d / "sys.toml")
+    assert s.layers == [str(d / "sys.toml"), str(d / "gains.toml"), str(path)]
+    assert s.fmus["ctrl"].parameters == {"k": -2.0} and s.fmus["plant"].parameters == {"x0": 0.5}
+    assert s.limits.q_deg == (10,) * 7 and s.limits.source == "system [limits]"
+    res = simulate(resolve(s))
+    n = np.arange(1001)
+    np.testing.assert_allclose(res.get("plant.x"), 0.5 * (1 - 2.0 * 0.001) ** n, rtol=1e-12)
+    # the scenario's value wins over the parameter set, which wins over nothing
+    s2 = load_scenario(layered(OVER + "[fmus.ctrl]\nparameters = { k = -1.0 }\n"
+                                      "[fmus.plant]\nparameters = { x0 = 2.0 }\n"))
+    res2 = simulate(resolve(s2))
+    np.testing.assert_allclose(res2.get("plant.x"), 2.0 * (1 - 0.001) ** n, rtol=1e-12)
+    assert s2.fmus["ctrl"].parameter_files["k"] == str(d / "scn.toml")
+
+
+def test_insert_a_component_between_two_others(layered):
+    from cosim.master import simulate
+
+    text = OVER + """
+[fmus.amp]
+file = "Gain.fmu"
+parameters = { k = 3.0 }
+[[insert]]
+fmu = "amp"
+between = ["plant", "ctrl"]
+input = "amp.u"
+output = "amp.y"
+"""
+    s = load_scenario(layered(text))
+    assert [str(c) for c in s.connections] == ["ctrl.y -> plant.u", "plant.x -> amp.u",
+                                               "amp.y -> ctrl.u"]
+    res = simulate(resolve(s))
+    n = np.arange(1001)  # u = k_ctrl k_amp x = -6 x
+    np.testing.assert_allclose(res.get("plant.x"), 0.5 * (1 - 6.0 * 0.001) ** n, rtol=1e-12)
+    # the same by naming the cut input
+    s_at = load_scenario(layered(text.replace('between = ["plant", "ctrl"]', 'at = "ctrl.u"')))
+    assert [str(c) for c in s_at.connections] == [str(c) for c in s.connections]
+
+
+def test_remove_a_component_and_rewire(layered):
+    text = OVER + """remove = ["ctrl"]
+[[connections]]
+from = "plant.x"
+to = "plant.u"
+"""
+    s = load_scenario(layered(text))
+    assert list(s.fmus) == ["plant"] and [str(c) for c in s.connections] == ["plant.x -> plant.u"]
+    assert [f"{f}.{v}" for (f, v), _ in s.record] == ["plant.x"]  # ctrl.y went with ctrl
+
+
+def test_swap_keeps_or_drops_the_system_parameters(layered):
+    path = layered(OVER + '[fmus.ctrl]\nfile = "Oscillator.fmu"\n')
+    e = layer_error(path)  # Gain's k from the parameter set does not exist in the Oscillator
+    assert e.file == str(path.parent / "gains.toml") and e.key == 'parameters."k"'
+    assert "unknown variable 'k' of FMU 'ctrl' (Oscillator.fmu)" in e.message
+    assert "swapped by " + str(path) + ": fmus.ctrl.file" in e.hint
+    assert "inherit_parameters = false" in e.hint
+    r = resolve(load_scenario(layered(OVER + '[fmus.ctrl]\nfile = "Oscillator.fmu"\n'
+                                             "inherit_parameters = false\n")))
+    assert r.models["ctrl"].md.modelName == "Oscillator" and r.scenario.fmus["ctrl"].parameters == {}
+
+
+def test_swapped_component_without_a_recorded_variable_of_the_system(layered):
+    system = SYSTEM.replace('variables = ["plant.x", "ctrl.y"]', 'variables = ["plant.x", "ctrl.c"]')
+    r = resolve(load_scenario(layered(OVER + '[fmus.ctrl]\nfile = "Oscillator.fmu"\n'
+                                             "inherit_parameters = false\n", system=system)))
+    assert [f"{f}.{v}" for (f, v), _ in r.scenario.record] == ["plant.x"]
+    assert len(r.notes) == 1 and "ctrl is Oscillator.fmu" in r.notes[0] and "has no c" in r.notes[0]
+    assert r.to_dict()["notes"] == r.notes
+    # the scenario's own record of a missing variable is still an error, naming the scenario
+    path = layered(OVER + '[fmus.ctrl]\nfile = "Oscillator.fmu"\ninherit_parameters = false\n'
+                          '[record]\nvariables = ["ctrl.kk"]\n', system=system)
+    e = layer_error(path)
+    assert e.file == str(path) and e.key == "record.variables[1]"
+
+
+def test_swap_to_an_fmu_without_the_connected_variables(layered):
+    path = layered(OVER + '[fmus.plant]\nfile = "Gain.fmu"\ninherit_parameters = false\n')
+    e = layer_error(path)
+    assert e.file == str(path.parent / "sys.toml") and e.key == "connections[1].from"
+    assert "unknown variable 'x' of FMU 'plant'" in e.message
+    assert "swapped by" in e.hint and "inputs u, outputs x" in e.hint
+
+
+# --- bad input in the system layer
+
+
+def test_unknown_system_name_suggests(layered):
+    e = layer_error(layered(OVER.replace('"sys.toml"', '"sip-lop"')), resolve_too=False)
+    assert e.key == "system" and "no such system 'sip-lop'" in e.message
+    assert '"sip-loop"' in e.hint and "sip-loop" in e.expected
+    e = layer_error(layered(OVER.replace('"sys.toml"', '"nope.toml"')), resolve_too=False)
+    assert e.key == "system" and "does not exist" in e.message
+
+
+def test_system_syntax_and_unknown_key(layered):
+    path = layered(system="fmu_dir = = 1\n")
+    e = layer_error(path, resolve_too=False)
+    assert e.file == str(path.parent / "sys.toml") and e.key == "(syntax)"
+    e = layer_error(layered(system="stop_time = 3.0\n" + SYSTEM), resolve_too=False)
+    assert e.file.endswith("sys.toml") and e.key == "stop_time" and e.message == "unknown key"
+    assert "belongs in a scenario" in e.hint
+    e = layer_error(layered(system="fmudir = 'x'\n" + SYSTEM), resolve_too=False)
+    assert e.key == "fmudir" and '"fmu_dir"' in e.hint
+
+
+def test_system_connection_errors_name_the_system(layered):
+    e = layer_error(layered(system=SYSTEM.replace('to = "ctrl.u"', 'to = "ctrll.u"')),
+                    resolve_too=False)
+    assert e.file.endswith("sys.toml") and e.key == "connections[1].to"
+    assert "unknown FMU 'ctrll'" in e.message and '"ctrl"' in e.hint
+    e = layer_error(layered(system=SYSTEM.replace('from = "plant.x"', 'from = "plant.xx"')))
+    assert e.file.endswith("sys.toml") and e.key == "connections[1].from"
+    assert e.hint == 'did you mean "x"?'
+
+
+def test_array_length_is_named(layered, scenario_file):
+    # issue 10 item 13: "[170, 120] is an array; expected an array of 7"
+    e = layer_error(layered(system=SYSTEM.replace("q_deg = [10, 10, 10, 10, 10, 10, 10]",
+                                                  "q_deg = [170, 120]")), resolve_too=False)
+    assert e.file.endswith("sys.toml") and e.key == "limits.q_deg"
+    assert e.message == "[170, 120] is an array of 2 entries"
+    assert e.expected == "an array of 7 positive numbers"
+    e = error_of(scenario_file, GOOD + "[limits]\nq_deg = [170, 120]\n", resolve_too=False)
+    assert str(e).endswith("limits.q_deg: [170, 120] is an array of 2 entries; expected an "
+                           "array of 7 positive numbers")
+
+
+# --- bad input in the parameter-set layer
+
+
+def test_unknown_parameter_set_names_the_file_that_names_it(layered):
+    path = layered(system=SYSTEM.replace('["gains.toml"]', '["gainz.toml"]'))
+    e = layer_error(path, resolve_too=False)
+    assert e.file == str(path.parent / "sys.toml") and e.key == "fmus.ctrl.parameter_sets[1]"
+    assert "gainz.toml" in e.message and "does not exist" in e.message
+    e = layer_error(layered(system=SYSTEM.replace('["gains.toml"]', '["experiment-gain"]')),
+                    resolve_too=False)
+    assert e.key == "fmus.ctrl.parameter_sets[1]" and '"experiment-gains"' in e.hint
+
+
+def test_parameter_set_schema_errors_name_the_set(layered):
+    path = layered(gains=GAINS.replace("[parameters]", "[parameter]"))
+    e = layer_error(path, resolve_too=False)
+    assert e.file == str(path.parent / "gains.toml") and e.key == "parameter"
+    assert '"parameters"' in e.hint
+    e = layer_error(layered(gains=GAINS.replace("k = -2.0", '"k[1..2]" = [1.0]')), resolve_too=False)
+    assert e.file.endswith("gains.toml") and e.key == 'parameters."k[1..2]"'
+    assert e.message == "[1.0] is an array of 1 entry" and e.expected == "an array of 2 values"
+
+
+def test_parameter_set_values_checked_against_the_fmu(layered):
+    e = layer_error(layered(gains=GAINS.replace("k = -2.0", "kk = -2.0")))
+    assert e.file.endswith("gains.toml") and e.key == 'parameters."kk"'
+    assert "unknown variable 'kk' of FMU 'ctrl' (Gain.fmu)" in e.message and '"k"' in e.hint
+    e = layer_error(layered(gains=GAINS.replace("k = -2.0", 'k = "two"')))
+    assert e.file.endswith("gains.toml") and "a number (ctrl.k is Real)" in e.expected
+
+
+# --- bad input in the scenario layer over a system
+
+
+def test_scenario_overlay_errors(layered):
+    path = layered(OVER + 'remove = ["ctl"]\n')
+    e = layer_error(path, resolve_too=False)
+    assert e.file == str(path) and e.key == "remove[1]" and '"ctrl"' in e.hint
+    e = layer_error(layered(OVER + "[fmus.ctrll]\nparameters = { k = 1.0 }\n"), resolve_too=False)
+    assert e.key == "fmus.ctrll.file" and e.message == "missing"
+    assert "no instance 'ctrll'" in e.hint and '"ctrl"' in e.hint
+    e = layer_error(layered(OVER + '[[connections]]\nfrom = "plant.x"\nto = "plant.u"\n'),
+                    resolve_too=False)
+    assert e.key == "connections[1].to" and e.file == str(path)
+    assert f"already connected by connections[2] of {path.parent / 'sys.toml'}" in e.message
+    assert "[[insert]]" in e.hint
+    e = layer_error(layered(OVER + "[metrics]\nswitch = false\n"), resolve_too=False)
+    assert e.key == "metrics.switch" and "removes a metric of the system" in e.message
+    e = layer_error(layered(OVER + '[record]\nexclude = ["plant.u"]\n'), resolve_too=False)
+    assert e.key == "record.exclude[1]" and "not recorded" in e.message
+    e = layer_error(layered(OVER + "[fmus.plant]\nparameters = { x00 = 1.0 }\n"))
+    assert e.file == str(path) and e.key == 'fmus.plant.parameters."x00"' and '"x0"' in e.hint
+    e = layer_error(layered(OVER + "[fmus.plant]\ninherit_parameters = 0\n"), resolve_too=False)
+    assert e.key == "fmus.plant.inherit_parameters" and e.expected == "true or false"
+
+
+def test_insert_errors(layered):
+    base = OVER + '[fmus.amp]\nfile = "Gain.fmu"\n[[insert]]\nfmu = "amp"\ninput = "amp.u"\noutput = "amp.y"\n'
+    e = layer_error(layered(base + 'between = ["ctrl", "ctrl"]\n'), resolve_too=False)
+    assert e.key == "insert[1].between" and "no connection goes from ctrl to ctrl" in e.message
+    e = layer_error(layered(base), resolve_too=False)
+    assert e.key == "insert[1]" and "exactly one of between, at" in e.message
+    e = layer_error(layered(base.replace('fmu = "amp"', 'fmu = "ctrl"') + 'at = "ctrl.u"\n'),
+                    resolve_too=False)
+    assert e.key == "insert[1].fmu" and "not a new instance" in e.message
+    e = layer_error(layered(base.replace('input = "amp.u"', 'input = "plant.u"') + 'at = "ctrl.u"\n'),
+                    resolve_too=False)
+    assert e.key == "insert[1].input" and "plant.u is not a variable of amp" in e.message
+    e = layer_error(layered(base.replace('input = "amp.u"', 'input = ["amp.u", "amp.c"]')
+                            + 'at = "ctrl.u"\n'), resolve_too=False)
+    assert e.key == "insert[1].input" and "names 2 variable(s) for 1 cut connection(s)" in e.message
+    e = layer_error(layered(base.replace('output = "amp.y"', 'output = "amp.yy"') + 'at = "ctrl.u"\n'))
+    assert e.key == "insert[1].from" and e.file.endswith("scn.toml")
+    assert "unknown variable 'yy' of FMU 'amp'" in e.message and e.hint == 'did you mean "y"?'
+    e = layer_error(layered('stop_time = 1.0\nremove = ["x"]\n'), resolve_too=False)
+    assert e.key == "remove" and e.message == "needs a system"
+
+
+LOOP_SYSTEM = """
+fmu_dir = "@FMU_DIR@"
+[fmus.a]
+file = "Oscillator.fmu"
+[fmus.b]
+file = "Gain.fmu"
+[[connections]]
+from = "a.y"
+to = "b.u"
+"""
+
+
+def test_algebraic_loops_name_the_files(layered):
+    from cosim.scenario import AlgebraicLoopError
+
+    # the loop entirely in the system: the system file and its two connections
+    path = layered(system=LOOP_SYSTEM + '[[connections]]\nfrom = "b.y"\nto = "a.u"\n')
+    with pytest.raises(AlgebraicLoopError) as ei:
+        resolve(load_scenario(path))
+    e = ei.value
+    assert e.file == str(path.parent / "sys.toml") and e.key == "connections[1], connections[2]"
+    assert e.fmus == ["a", "b"] and "a.y -> b.u -> b.y -> a.u -> a.y" in str(e)
+    # closed by the scenario: the scenario file, and each connection with its file
+    path = layered(OVER + '[[connections]]\nfrom = "b.y"\nto = "a.u"\n', system=LOOP_SYSTEM)
+    with pytest.raises(AlgebraicLoopError) as ei:
+        resolve(load_scenario(path))
+    e = ei.value
+    assert e.file == str(path)
+    assert e.key == (f"connections (connections[1] of {path.parent / 'sys.toml'}; "
+                     f"connections[1] of {path})")
