@@ -193,7 +193,7 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
         paths[name] = p
         models[name] = info
         for pname, val in spec.parameters.items():
-            pkey = spec.parameter_keys[pname]
+            pkey = spec.parameter_keys.get(pname, f"fmus.{name}.parameters.\"{pname}\"")
             pfile = spec.parameter_files.get(pname)
             var = info.variables.get(pname)
             if var is None:
