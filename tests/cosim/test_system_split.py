@@ -123,3 +123,42 @@ def test_old_and_new_form_run_identically(name, request):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_thesis_scenario_runs_identically(name, request):
     _same_run(name, _build(request))
+
+
+def _pass_through(n: int = 18):
+    """A Co-Simulation FMU definition y[i] = u[i] (direct feedthrough, no state)."""
+    import casadi as ca
+
+    from fmu_build.definition import DiscreteDefinition, Var
+
+    u = ca.SX.sym("u", n)
+    return DiscreteDefinition(
+        name="PassThrough", description="y = u", xd=ca.SX(0, 1), u=u, p=ca.SX(0, 1),
+        t=ca.SX.sym("t"), y=u, xd_next=ca.SX(0, 1), xd0=ca.SX(0, 1), states=[],
+        inputs=[Var(f"u[{i + 1}]", "1", "input", 0.0) for i in range(n)],
+        outputs=[Var(f"y[{i + 1}]", "1", "= u") for i in range(n)], parameters=[])
+
+
+def test_insert_between_sensors_and_controller_of_the_shipped_system(request, tmp_path):
+    """"insert X between sensors and controller": with X = a pass-through the 18 measured
+    signals take a detour through X and the run is bit for bit the one without it."""
+    from fmu_build.fmu import build_fmu
+
+    build = _build(request)
+    build_fmu(_pass_through(), tmp_path)
+    p = tmp_path / "insert.toml"
+    p.write_text('system = "sip-loop"\nstop_time = 6.0\n'
+                 '[fmus.relay]\nfile = "./PassThrough.fmu"\n'
+                 '[[insert]]\nfmu = "relay"\nbetween = ["sensors", "cascade"]\n'
+                 'input = "relay.u[1..18]"\noutput = "relay.y[1..18]"\n')
+    s = load_scenario(p)
+    into_cascade = [c for c in s.connections if c.dst[0] == "cascade" and c.dst[1] != "enable"]
+    assert len(into_cascade) == 18 and {c.src[0] for c in into_cascade} == {"relay"}
+    assert [str(c) for c in s.connections if c.dst[0] == "relay"][:2] == [
+        "sensors.q_meas[1] -> relay.u[1]", "sensors.q_meas[2] -> relay.u[2]"]
+    assert str(next(c for c in s.connections if c.dst == ("relay", "u[10]"))) == \
+        "sensors.qd_meas[1] -> relay.u[10]"
+    with_relay = simulate(resolve(s, fmu_dir=build))
+    plain = simulate(resolve(load_scenario("thesis-stabilization"), fmu_dir=build), stop_time=6.0)
+    for name in plain.names:
+        np.testing.assert_array_equal(with_relay.get(name), plain.get(name), err_msg=name)
