@@ -402,6 +402,7 @@ class _Layers:
     limit_layers: list[str] = field(default_factory=list)
     settings: dict[str, tuple[Any, str, str]] = field(default_factory=dict)  # key -> (v, file, key)
     layers: list[str] = field(default_factory=list)
+    removed: dict[str, str] = field(default_factory=dict)  # instance -> the remove[i] key
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
@@ -567,6 +568,9 @@ def _fmu_layer(c: _Checker, data: dict, L: _Layers, overlay: bool) -> list[str]:
                         "letters, digits and underscores, not starting with a digit")
         spec = c.table(spec, key, "a table with file = ...")
         c.keys(spec, FMU_KEYS, key + ".")
+        if fname in L.removed:
+            raise c.err(key, f"{fname!r} is removed by {L.removed[fname]}",
+                        "an instance either removed or configured, not both")
         inherited = fname in L.fmus
         if "inherit_parameters" in spec and not inherited:
             raise c.err(key + ".inherit_parameters", "only for an instance of the system",
@@ -663,6 +667,7 @@ def _remove(c: _Checker, raw: Any, L: _Layers) -> None:
             raise c.err(f"remove[{i}]", f"the system has no instance {n!r}",
                         "one of " + ", ".join(L.fmus), suggest(n, L.fmus) or None)
     gone = set(names)
+    L.removed = {n: f"remove[{i}]" for i, n in enumerate(names, start=1)}
     keep = lambda ref: ref[0] not in gone  # noqa: E731
     L.fmus = {n: f for n, f in L.fmus.items() if n not in gone}
     L.connections = [cn for cn in L.connections if keep(cn.src) and keep(cn.dst)]

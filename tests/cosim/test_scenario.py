@@ -503,6 +503,9 @@ def test_scenario_overlay_errors(layered):
     assert e.key == "record.exclude[1]" and "not recorded" in e.message
     e = layer_error(layered(OVER + "[fmus.plant]\nparameters = { x00 = 1.0 }\n"))
     assert e.file == str(path) and e.key == 'fmus.plant.parameters."x00"' and '"x0"' in e.hint
+    e = layer_error(layered(OVER + 'remove = ["ctrl"]\n[fmus.ctrl]\nparameters = { k = 1.0 }\n'),
+                    resolve_too=False)
+    assert e.key == "fmus.ctrl" and "'ctrl' is removed by remove[1]" in e.message
     e = layer_error(layered(OVER + "[fmus.plant]\ninherit_parameters = 0\n"), resolve_too=False)
     assert e.key == "fmus.plant.inherit_parameters" and e.expected == "true or false"
 
