@@ -12,7 +12,8 @@ closed loop x+ = (Phi - Gamma K) x + Gamma_F F (4.4, 4.7), so the pendulum's res
 before the pulse: within 6 % in peak, and within 0.6 % for a pulse ten times smaller (the
 residual is quadratic in the amplitude: the nonlinearity of the plant, not a wiring error);
 (2) against the shipped controller: both keep the pendulum up, the switch happens at the same
-instant (the swing-up is untouched), and the doc's comparison table is what the runs give.
+instant (the swing-up is untouched), and the doc's `cosim compare` output and table of numbers
+are what the runs give.
 """
 
 from __future__ import annotations
@@ -103,7 +104,8 @@ def _pulse_response(res, x_eq, A_cl, G_F, t_from=4.9, n=1000):
 def test_the_own_controller_matches_its_linear_design(example):
     d, build = example
     x_eq, A_cl, G_F = _linear_model()
-    assert max(abs(np.linalg.eigvals(A_cl))) < 1  # the design is stable
+    slowest = max(abs(np.linalg.eigvals(A_cl)))
+    assert slowest < 1 and "|z| = %.4f" % slowest in DOC.read_text()  # stable, as the doc says
     s = load_scenario(d / "upright-lqr.toml")
     assert s.fmus["cascade"].file == str(d / "UprightLQR.fmu")
     r = resolve(s, fmu_dir=build)
@@ -148,3 +150,11 @@ def test_compare_with_the_shipped_controller_as_in_the_doc(example, tmp_path):
     assert max(own["max_pendulum_deflection_deg"]) < 10    # kept up through both pulses
     table = _numbers_table(stab, own)
     assert table in DOC.read_text(), "docs/own-controller.md: regenerate the table:\n" + table
+    # the doc's `cosim compare` output, but for the machine-dependent real-time factor
+    from cosim.metrics import format_table
+
+    printed = [ln for ln in format_table([stab, own]).splitlines() if "real-time" not in ln]
+    shown = [ln for ln in re.findall(r"```text\n(.*?)```", DOC.read_text(), re.S)[0].splitlines()
+             if "real-time" not in ln]
+    assert shown == printed, "docs/own-controller.md: regenerate the compare output:\n" + \
+        "\n".join(printed)
