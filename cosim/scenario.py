@@ -28,7 +28,8 @@ from pathlib import Path
 from .resolve import (BUILD_HINT, AlgebraicLoopError, ModelInfo, ResolvedScenario, read_model,
                       resolve, settable)
 from .scenario_schema import (COUPLINGS, DEFAULT_FMU_DIR, FMU_KEYS, METRIC_SETTINGS,
-                              METRIC_SIGNALS, PARAMETER_SET_DIR, SIGNAL_SETTINGS, SYSTEM_DIR,
+                              METRIC_SIGNALS, PARAMETER_SET_DIR, SCENARIO_DIR, SIGNAL_SETTINGS,
+                              SYSTEM_DIR,
                               SYSTEM_KEYS, TOP_KEYS, Connection, FmuSpec, Scenario, ScenarioError,
                               expand_name, metric_refs, scenario_from_dict, split_ref, suggest)
 
@@ -41,7 +42,6 @@ __all__ = [
     "scenario_path", "settable", "split_ref", "suggest",
 ]
 
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
 
 def scenario_path(path_or_name: str | Path) -> Path:

@@ -31,12 +31,15 @@ from .limits import LIMIT_KEYS, Limits
 
 DEFAULT_FMU_DIR = "build/fmus"
 COUPLINGS = ("gauss-seidel", "jacobi")
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
 SYSTEM_DIR = Path(__file__).parent / "systems"
 PARAMETER_SET_DIR = SYSTEM_DIR / "parameters"
 
 TOP_KEYS = {
     "system": 'a system: the name of a shipped one (cosim/systems/<name>.toml) or a path '
               'relative to this file, e.g. system = "sip-loop"',
+    "extends": 'a scenario this one builds on: the name of a shipped one or a path relative to '
+               'this file, e.g. extends = "thesis-experiment-gains"',
     "name": "a string",
     "description": "a string",
     "start_time": "a number of seconds (default 0)",
@@ -54,7 +57,7 @@ TOP_KEYS = {
     "metrics": "a table of metric signals and settings",
     "limits": "a table with q_deg, qd_deg_s, tau_nm (7 values each)",
 }
-SCENARIO_ONLY_KEYS = ("system", "name", "start_time", "stop_time", "remove", "insert")
+SCENARIO_ONLY_KEYS = ("system", "extends", "name", "start_time", "stop_time", "remove", "insert")
 SYSTEM_KEYS = {k: v for k, v in TOP_KEYS.items() if k not in SCENARIO_ONLY_KEYS or k == "name"}
 FMU_KEYS = {"file": "an FMU file name", "parameters": "a table of parameter and start values",
             "parameter_sets": "a parameter set name or path, or an array of them",
@@ -403,43 +406,19 @@ class _Layers:
     settings: dict[str, tuple[Any, str, str]] = field(default_factory=dict)  # key -> (v, file, key)
     layers: list[str] = field(default_factory=list)
     removed: dict[str, str] = field(default_factory=dict)  # instance -> the remove[i] key
+    system: str = ""  # the system file
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
                        default_name: str = "scenario") -> Scenario:
-    """Schema-check a decoded scenario table and compose it with its system (if it names one):
-    system sections first, then the scenario's, in the order of the file format."""
-    c = _Checker(source)
-    c.keys(data, TOP_KEYS, "")
+    """Schema-check a decoded scenario table and compose it with its system or the scenario it
+    extends (if it names one): the layers below first, then this file's sections, in the
+    order of the file format."""
     L = _Layers()
-    system_file = ""
-    if "system" in data:
-        c.over_system = True
-        path = c.find_file(data["system"], "system", "system", SYSTEM_DIR)
-        system_file = str(path)
-        sdata, _ = read_toml(path)
-        cs = _Checker(system_file, SYSTEM_KEYS)
-        cs.keys(sdata, SYSTEM_KEYS, "")
-        cs.string(sdata.get("name", path.stem), "name")
-        cs.string(sdata.get("description", ""), "description")
-        L.layers.append(system_file)
-        _settings(cs, sdata, L)
-        _fmu_layer(cs, sdata, L, overlay=False)
-        _connections(cs, sdata.get("connections", []), L)
-        _record(cs, sdata, L)
-        _metrics(cs, sdata, L)
-        _limits(cs, sdata, L, "system")
+    c, times = _apply_scenario(data, source, L, ())
     name = c.string(data.get("name", default_name), "name")
     description = c.string(data.get("description", ""), "description")
-    if "stop_time" not in data:
-        raise c.err("stop_time", "missing", "a positive number of seconds, e.g. stop_time = 10.0")
-    start = c.number(data.get("start_time", 0.0), "start_time", expected="a number of seconds")
-    stop = c.number(data["stop_time"], "stop_time",
-                    expected="a positive number of seconds, e.g. stop_time = 10.0")
-    if stop <= start:
-        raise c.err("stop_time", f"{stop} is not after start_time = {start}",
-                    "a stop time greater than start_time")
-    _settings(c, data, L)
+    start, stop = times["start_time"][0], times["stop_time"][0]
     h, h_file, h_key = L.settings.get("step_size", (0.001, source, "step_size"))
     n = (stop - start) / h
     if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
@@ -448,41 +427,105 @@ def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
                             "interval")
     coupling = L.settings.get("coupling", ("gauss-seidel",))[0]
     fmu_dir = L.settings.get("fmu_dir", (DEFAULT_FMU_DIR,))[0]
+    lim = L.limits
+    lim_source = (" and ".join(dict.fromkeys(L.limit_layers)) + " [limits]") if lim else Limits().source
+    # what a lower layer records or evaluates on an instance that a later layer swapped
+    optional = set()
+    swapped = {n: f.swapped_by.rsplit(": ", 1)[0] for n, f in L.fmus.items() if f.swapped_by}
+    for ref, f in L.record_files.items():
+        if ref[0] in swapped and f != swapped[ref[0]]:
+            optional.add(ref)
+    for k, f in L.metric_files.items():
+        v = L.metrics.get(k)
+        if k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v)):
+            optional |= {r for r in v if r[0] in swapped and f != swapped[r[0]]}
+    return Scenario(name=name, description=description, source=source, text=text,
+                    stop_time=stop, start_time=start, step_size=h, coupling=coupling,
+                    fmu_dir=fmu_dir, fmus=L.fmus, connections=L.connections, record=L.record,
+                    record_interval=L.interval, metrics=L.metrics,
+                    limits=Limits(**lim, source=lim_source), system=L.system,
+                    layers=list(dict.fromkeys(L.layers)), record_files=L.record_files,
+                    metric_files=L.metric_files, optional_refs=frozenset(optional))
 
-    if system_file:
+
+def _apply_system(c: _Checker, ref: Any, L: _Layers) -> None:
+    """The system layer: a system file's sections into ``L``."""
+    path = c.find_file(ref, "system", "system", SYSTEM_DIR)
+    L.system = str(path)
+    sdata, _ = read_toml(path)
+    cs = _Checker(L.system, SYSTEM_KEYS)
+    cs.keys(sdata, SYSTEM_KEYS, "")
+    cs.string(sdata.get("name", path.stem), "name")
+    cs.string(sdata.get("description", ""), "description")
+    L.layers.append(L.system)
+    _settings(cs, sdata, L)
+    _fmu_layer(cs, sdata, L, overlay=False)
+    _connections(cs, sdata.get("connections", []), L)
+    _record(cs, sdata, L)
+    _metrics(cs, sdata, L)
+    _limits(cs, sdata, L, "system")
+
+
+def _apply_scenario(data: dict, source: str, L: _Layers, chain: tuple[str, ...]):
+    """One scenario file over what ``L`` holds (after its own system or base scenario):
+    returns its checker and the times {key: (value, file)}."""
+    c = _Checker(source)
+    c.keys(data, TOP_KEYS, "")
+    times: dict[str, tuple[float, str]] = {}
+    if "system" in data and "extends" in data:
+        raise c.err("extends", "given together with system",
+                    "either system = ... (a system) or extends = ... (a scenario, which names "
+                    "its system)")
+    if "extends" in data:
+        path = c.find_file(data["extends"], "extends", "scenario", SCENARIO_DIR)
+        here, me = str(path.resolve()), str(Path(source).resolve())
+        if here in chain + (me,):
+            raise c.err("extends", f"{_show(data['extends'])} extends itself (through "
+                        + " -> ".join(Path(p).name for p in chain + (me, here)) + ")",
+                        "a chain of scenarios that ends at a system")
+        bdata, _ = read_toml(path)
+        cb, times = _apply_scenario(bdata, str(path), L, chain + (me,))
+        cb.string(bdata.get("name", path.stem), "name")
+        cb.string(bdata.get("description", ""), "description")
+    elif "system" in data:
+        _apply_system(c, data["system"], L)
+    layered = bool(L.system)
+    c.over_system = layered
+    c.string(data.get("name", ""), "name")
+    c.string(data.get("description", ""), "description")
+    if "start_time" in data:
+        times["start_time"] = (c.number(data["start_time"], "start_time",
+                                        expected="a number of seconds"), source)
+    times.setdefault("start_time", (0.0, source))
+    if "stop_time" in data:
+        times["stop_time"] = (c.number(data["stop_time"], "stop_time",
+                                       expected="a positive number of seconds, e.g. stop_time = 10.0"),
+                              source)
+    if "stop_time" not in times:
+        raise c.err("stop_time", "missing", "a positive number of seconds, e.g. stop_time = 10.0")
+    (start, _), (stop, stop_file) = times["start_time"], times["stop_time"]
+    if stop <= start:
+        raise c.err("stop_time", f"{stop} is not after start_time = {start}"
+                    + (f" (stop_time from {stop_file})" if stop_file != source else ""),
+                    "a stop time greater than start_time")
+    _settings(c, data, L)
+
+    if layered:
         _remove(c, data.get("remove", []), L)
     elif "remove" in data or "insert" in data:
         k = "remove" if "remove" in data else "insert"
         raise c.err(k, "needs a system", 'system = "<name>" naming the system whose instances '
                     "it removes or rewires")
-    new = _fmu_layer(c, data, L, overlay=bool(system_file))
+    new = _fmu_layer(c, data, L, overlay=layered)
     if not L.fmus:
         raise c.err("fmus", "no FMU declared", "at least one [fmus.<name>] table with file = ...")
     _connections(c, data.get("connections", []), L)
     _insert(c, data.get("insert", []), L, new)
-    _record(c, data, L, overlay=bool(system_file))
-    _metrics(c, data, L, overlay=bool(system_file))
+    _record(c, data, L, overlay=layered)
+    _metrics(c, data, L, overlay=layered)
     _limits(c, data, L, "scenario")
-
-    lim = L.limits
-    lim_source = (" and ".join(L.limit_layers) + " [limits]") if lim else Limits().source
-    optional = set()
-    swapped = {n for n, f in L.fmus.items() if f.swapped_by}
-    for ref, f in L.record_files.items():
-        if ref[0] in swapped and f == system_file:
-            optional.add(ref)
-    for k, f in L.metric_files.items():
-        v = L.metrics.get(k)
-        if f == system_file and (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))):
-            optional |= {r for r in v if r[0] in swapped}
-    layers = list(dict.fromkeys(L.layers + [source]))  # the system, parameter sets, the scenario
-    return Scenario(name=name, description=description, source=source, text=text,
-                    stop_time=stop, start_time=start, step_size=h, coupling=coupling,
-                    fmu_dir=fmu_dir, fmus=L.fmus, connections=L.connections, record=L.record,
-                    record_interval=L.interval, metrics=L.metrics,
-                    limits=Limits(**lim, source=lim_source), system=system_file,
-                    layers=layers, record_files=L.record_files, metric_files=L.metric_files,
-                    optional_refs=frozenset(optional))
+    L.layers.append(source)
+    return c, times
 
 
 def _settings(c: _Checker, data: dict, L: _Layers) -> None:

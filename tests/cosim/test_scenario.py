@@ -562,3 +562,29 @@ def test_algebraic_loops_name_the_files(layered):
     assert e.file == str(path)
     assert e.key == (f"connections (connections[1] of {path.parent / 'sys.toml'}; "
                      f"connections[1] of {path})")
+
+
+def test_extends_a_scenario(layered, scenario_file):
+    from cosim.master import simulate
+
+    layered(OVER + "[fmus.ctrl]\nparameters = { k = -1.0 }\n")          # scn.toml: k = -1
+    top = scenario_file('extends = "scn.toml"\nname = "top"\n'
+                        "[fmus.plant]\nparameters = { x0 = 2.0 }\n", "top.toml")
+    s = load_scenario(top)
+    d = top.parent
+    assert s.name == "top" and s.stop_time == 1.0 and s.system == str(d / "sys.toml")
+    assert s.layers == [str(d / n) for n in ("sys.toml", "gains.toml", "scn.toml", "top.toml")]
+    res = simulate(resolve(s))
+    np.testing.assert_allclose(res.get("plant.x"), 2.0 * (1 - 0.001) ** np.arange(1001), rtol=1e-12)
+    e = layer_error(scenario_file('extends = "scn.toml"\nsystem = "sys.toml"\n', "top.toml"),
+                    resolve_too=False)
+    assert e.key == "extends" and "together with system" in e.message
+    e = layer_error(scenario_file('extends = "thesis-stabilisation"\n', "top.toml"),
+                    resolve_too=False)
+    assert e.key == "extends" and '"thesis-stabilization"' in e.hint
+    scenario_file('extends = "b.toml"\nstop_time = 1.0\n', "a.toml")
+    e = layer_error(scenario_file('extends = "a.toml"\n', "b.toml"), resolve_too=False)
+    assert e.key == "extends" and "extends itself" in e.message and "b.toml -> a.toml" in e.message
+    e = layer_error(scenario_file('extends = "scn.toml"\n[fmus.ctrl]\nparameters = { kk = 1.0 }\n',
+                                  "top.toml"))
+    assert e.file == str(d / "top.toml") and e.key == 'fmus.ctrl.parameters."kk"'

@@ -28,14 +28,18 @@ def test_every_key_is_documented(keys):
 
 
 def test_the_scenario_examples_load(tmp_path):
-    blocks = [b for b in re.findall(r"```toml\n(.*?)```", DOC, re.S) if 'system = "sip-loop"' in b]
-    assert len(blocks) >= 3
+    blocks = [b for b in re.findall(r"```toml\n(.*?)```", DOC, re.S)
+              if 'system = "sip-loop"' in b or "extends = " in b]
+    assert len(blocks) >= 4
     for b in blocks:
         s = parse_scenario(b, source=str(tmp_path / "example.toml"))
         assert s.system.endswith("sip-loop.toml") and s.stop_time > 0
     exp = parse_scenario(blocks[1], source=str(tmp_path / "example.toml"))
     assert exp.fmus["plant"].file == "SphericalPendulumRobotElastic.fmu"
     assert exp.fmus["cascade"].parameters["k_q8[1]"] == -25.0 and exp.record_interval == 5
+    fric = parse_scenario(blocks[2], source=str(tmp_path / "example.toml"))
+    assert fric.fmus["plant"].parameters["fc[8]"] == 3.0e-3 and fric.stop_time == 25.0
+    assert fric.fmus["cascade"].parameters == exp.fmus["cascade"].parameters
 
 
 def test_the_error_examples_are_what_the_checks_say(tmp_path):

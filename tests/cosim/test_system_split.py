@@ -78,8 +78,9 @@ def test_no_connection_list_appears_twice_in_the_shipped_files():
     # the loop is declared once; only the open loop adds its own three (it removes the loop)
     assert with_connections == ["thesis-open-loop.toml", "sip-loop.toml"]
     assert len(_connections_in(SYSTEM_DIR / "sip-loop.toml")) == 13
-    for n in SHIPPED:
-        assert tomllib.loads((SCENARIO_DIR / f"{n}.toml").read_text())["system"] == "sip-loop"
+    for n in SHIPPED:  # each names the system, or extends a shipped scenario that does
+        data = tomllib.loads((SCENARIO_DIR / f"{n}.toml").read_text())
+        assert data.get("system") == "sip-loop" or data["extends"] in SHIPPED
     assert [n for n, _ in list_systems()] == ["sip-loop"]
 
 
@@ -96,6 +97,11 @@ def test_layers_are_listed_in_order():
     assert Path(sup.parameter_files["r_y_band"]).name == "thesis-experiment-gains.toml"
     assert s.fmus["plant"].swapped_by.endswith("thesis-experiment-gains.toml: fmus.plant.file")
     assert not s.fmus["sensors"].swapped_by
+    # friction extends the experiment: the same layers, then its own file on top
+    f = load_scenario("thesis-experiment-friction")
+    assert [Path(p).name for p in f.layers] == names + ["thesis-experiment-friction.toml"]
+    assert Path(f.fmus["plant"].parameter_files["fc[8]"]).name == "thesis-experiment-friction.toml"
+    assert Path(f.fmus["plant"].parameter_files["K_tau[1]"]).name == "torque-loop.toml"
 
 
 def _build(request) -> Path:
