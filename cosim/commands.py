@@ -67,6 +67,13 @@ def list_() -> int:
     for name, description in list_scenarios():
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
         print(f"{name:<28} {description}{mark}")
+    from .scenario import list_parameter_sets, list_systems  # docs/scenarios.md
+
+    for title, items in (("systems (system = ...)", list_systems()),
+                         ("parameter sets (parameter_sets = [...])", list_parameter_sets())):
+        print(f"\n{title}:")
+        for name, description in items:
+            print(f"{name:<28} {description}")
     return 0
 
 

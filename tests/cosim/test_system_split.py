@@ -12,6 +12,7 @@ same series bit for bit.
 from __future__ import annotations
 
 import json
+import re
 import os
 import tomllib
 from pathlib import Path
@@ -168,3 +169,12 @@ def test_insert_between_sensors_and_controller_of_the_shipped_system(request, tm
     plain = simulate(resolve(load_scenario("thesis-stabilization"), fmu_dir=build), stop_time=6.0)
     for name in plain.names:
         np.testing.assert_array_equal(with_relay.get(name), plain.get(name), err_msg=name)
+
+
+def test_cosim_list_names_the_systems_and_parameter_sets(capsys):
+    from cosim.commands import list_
+
+    assert list_() == 0
+    out = capsys.readouterr().out
+    for n in SHIPPED + ["sip-loop", "encoders-14bit-dt1", "torque-loop", "experiment-gains"]:
+        assert re.search(rf"^{re.escape(n)}\s", out, re.M), n
