@@ -73,6 +73,13 @@ def test_the_doc_shows_the_files_the_test_uses():
         'fmus.cascade.file = "./UprightLQR.fmu"   # the one line: relative to this file']
 
 
+def test_the_example_fmu_passes_the_compliance_checks(example):
+    from fmu_build.validate import validate_fmu
+
+    d, _ = example
+    assert validate_fmu(d / "UprightLQR.fmu") == []
+
+
 def _linear_model(pset=None):
     from fmu_build.model import system
     from fmu_build.model.parameters import load_parameter_set
