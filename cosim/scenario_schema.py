@@ -281,8 +281,7 @@ class _Checker:
         self.source = source
         self.top_keys = top_keys
         self.over_system = False  # a scenario that names a system
-        p = Path(source)
-        self.dir = p.parent if p.suffix == ".toml" else Path.cwd()  # for relative paths
+        self.dir = Path(source).parent  # relative paths: "<string>" -> the working directory
 
     def err(self, key: str, message: str, expected: str | None = None, hint: str | None = None):
         return ScenarioError(self.source, key, message, expected, hint)
@@ -363,7 +362,7 @@ class _Checker:
             p = p if p.is_absolute() else self.dir / p
             if not p.is_file():
                 raise self.err(key, f"{_show(ref)}: {p} does not exist",
-                               f"a {kind} TOML file (relative to {self.dir}) or the name of a "
+                               f"a {kind} TOML file (relative to {self.dir.resolve()}) or the name of a "
                                f"shipped {kind}: " + ", ".join(names))
             return p
         p = shipped / f"{ref}.toml"
