@@ -183,8 +183,8 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             try:
                 cache[rp] = read_model(p)
             except Exception as e:  # fmpy raises plain Exceptions for broken files
-                raise s.error(key, f"{p} is not a readable FMU: {e}",
-                              "an FMI 2.0 Co-Simulation FMU", BUILD_HINT, file=spec.origin) from None
+                raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 Co-Simulation "
+                              "FMU", BUILD_HINT, file=spec.origin) from None
         info = cache[rp]
         if info.md.fmiVersion != "2.0" or info.md.coSimulation is None:
             raise s.error(key, f"{p} is FMI {info.md.fmiVersion}"
@@ -219,8 +219,10 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
         spec = s.fmus[fmu]
         if not spec.swapped_by:
             return None
-        ins = compress(sorted({c.dst[1] for c in s.connections if c.dst[0] == fmu}, key=natural_key))
-        outs = compress(sorted({c.src[1] for c in s.connections if c.src[0] == fmu}, key=natural_key))
+        ins = compress(sorted({c.dst[1] for c in s.connections if c.dst[0] == fmu},
+                              key=natural_key))
+        outs = compress(sorted({c.src[1] for c in s.connections if c.src[0] == fmu},
+                               key=natural_key))
         return (f"{fmu} is {paths[fmu].name}, swapped by {spec.swapped_by}; a replacement needs "
                 f"the variables the system connects: inputs {', '.join(ins) or '(none)'}, "
                 f"outputs {', '.join(outs) or '(none)'}")
@@ -322,7 +324,8 @@ def _without_observations(s: Scenario, absent: set, paths) -> tuple[Scenario, li
     record = [(r, k) for r, k in s.record if r not in absent]
     metrics = {}
     for k, v in s.metrics.items():
-        if (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))) and any(r in absent for r in v):
+        signal = k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))
+        if signal and any(r in absent for r in v):
             notes.append(f"metric signal {k} left out (it reads {v[0][0]})")
             continue
         metrics[k] = v

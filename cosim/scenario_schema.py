@@ -362,8 +362,8 @@ class _Checker:
             p = p if p.is_absolute() else self.dir / p
             if not p.is_file():
                 raise self.err(key, f"{_show(ref)}: {p} does not exist",
-                               f"a {kind} TOML file (relative to {self.dir.resolve()}) or the name of a "
-                               f"shipped {kind}: " + ", ".join(names))
+                               f"a {kind} TOML file (relative to {self.dir.resolve()}) or the "
+                               f"name of a shipped {kind}: " + ", ".join(names))
             return p
         p = shipped / f"{ref}.toml"
         if not p.is_file():
@@ -427,7 +427,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>", text: str = "",
     coupling = L.settings.get("coupling", ("gauss-seidel",))[0]
     fmu_dir = L.settings.get("fmu_dir", (DEFAULT_FMU_DIR,))[0]
     lim = L.limits
-    lim_source = (" and ".join(dict.fromkeys(L.limit_layers)) + " [limits]") if lim else Limits().source
+    lim_source = (" and ".join(dict.fromkeys(L.limit_layers)) + " [limits]" if lim
+                  else Limits().source)
     # what a lower layer records or evaluates on an instance that a later layer swapped
     optional = set()
     swapped = {n: f.swapped_by.rsplit(": ", 1)[0] for n, f in L.fmus.items() if f.swapped_by}
@@ -497,9 +498,8 @@ def _apply_scenario(data: dict, source: str, L: _Layers, chain: tuple[str, ...])
                                         expected="a number of seconds"), source)
     times.setdefault("start_time", (0.0, source))
     if "stop_time" in data:
-        times["stop_time"] = (c.number(data["stop_time"], "stop_time",
-                                       expected="a positive number of seconds, e.g. stop_time = 10.0"),
-                              source)
+        times["stop_time"] = (c.number(data["stop_time"], "stop_time", expected="a positive "
+                                       "number of seconds, e.g. stop_time = 10.0"), source)
     if "stop_time" not in times:
         raise c.err("stop_time", "missing", "a positive number of seconds, e.g. stop_time = 10.0")
     (start, _), (stop, stop_file) = times["start_time"], times["stop_time"]
@@ -633,9 +633,11 @@ def _fmu_layer(c: _Checker, data: dict, L: _Layers, overlay: bool) -> list[str]:
                 fs.file, fs.origin = f, c.source
         else:
             if "file" not in spec:
-                hint = (f"the system has no instance {fname!r}; its instances: "
-                        + ", ".join(L.fmus) + (f"; {suggest(fname, L.fmus)}"
-                                               if suggest(fname, L.fmus) else "")) if overlay else None
+                hint = None
+                if overlay:
+                    close = suggest(fname, L.fmus)
+                    hint = (f"the system has no instance {fname!r}; its instances: "
+                            + ", ".join(L.fmus) + (f"; {close}" if close else ""))
                 raise c.err(key + ".file", "missing", 'an FMU file name, e.g. file = "Sensors.fmu"',
                             hint)
             fs = FmuSpec(fname, _fmu_file(c, spec["file"], key + ".file"), origin=c.source)
@@ -718,7 +720,8 @@ def _remove(c: _Checker, raw: Any, L: _Layers) -> None:
     L.record_files = {r: f for r, f in L.record_files.items() if keep(r)}
     for k in list(L.metrics):
         v = L.metrics[k]
-        if (k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))) and not all(map(keep, v)):
+        signal = k in METRIC_SIGNALS or (k in SIGNAL_SETTINGS and _is_refs(v))
+        if signal and not all(map(keep, v)):
             del L.metrics[k]
             del L.metric_files[k]
 
@@ -745,7 +748,8 @@ def _insert(c: _Checker, raw: Any, L: _Layers, new: list[str]) -> None:
                         'between = ["sensors", "cascade"] or at = "cascade.q_meas[1..9]"')
         if "between" in entry:
             pair = entry["between"]
-            if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+            if not (isinstance(pair, list) and len(pair) == 2
+                    and all(isinstance(p, str) for p in pair)):
                 raise c.err(f"{key}.between", f"{_show(pair)} is {_typename(pair)}",
                             INSERT_KEYS["between"])
             for j, p in enumerate(pair, start=1):
