@@ -1,0 +1,269 @@
+/* Composite layer of a fused FMU: see composite.h.
+ *
+ * Every component is a plain rt_instance of the unchanged core, so a fused step makes the
+ * same calls on the same generated functions with the same values as the co-simulation
+ * master does through the separate FMUs (rt_outputs for fmi2GetReal, assignments to u for
+ * fmi2SetReal, rt_do_step for fmi2DoStep): the results are bit-identical. */
+#include "composite.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+/* Private data of a composite instance. fmi2.c owns the composite rt_instance and knows
+ * only runtime.h, so the composite keeps its components behind S->data, which the core
+ * uses solely for a model's data table (the composite model has none) and frees with
+ * dealloc in rt_free_arrays (cx_free_arrays takes it back first). */
+typedef struct {
+    int n;
+    cx_sub* subs;
+} cx_private;
+
+static cx_private* priv(rt_instance* S) { return (cx_private*)(void*)S->data; }
+
+#define LOG_ERR(S, ...) rt_log((S), RT_ERROR, LOG_ERROR, __VA_ARGS__)
+
+/* ---------------------------------------------------------------- component hooks */
+
+static void* sub_alloc(rt_instance* s, size_t nobj, size_t size) {
+    rt_instance* P = ((cx_sub*)s)->parent;
+    return P->alloc(P, nobj, size);
+}
+
+static void sub_dealloc(rt_instance* s, void* p) {
+    rt_instance* P = ((cx_sub*)s)->parent;
+    P->dealloc(P, p);
+}
+
+/* A component's message goes to the composite's logger, prefixed with the component name
+ * and filtered by the composite's log categories. */
+static void sub_log(rt_instance* s, int status, const char* category, const char* message) {
+    cx_sub* c = (cx_sub*)s;
+    unsigned bit = LOG_ALL;
+    int i;
+    for (i = 0; i < RT_N_CATEGORIES; i++)
+        if (strcmp(category, rt_category_names[i]) == 0) bit = 1u << i;
+    rt_log(c->parent, status, bit, "%s: %s", cx_components[c->index].name, message);
+}
+
+/* ---------------------------------------------------------------- life cycle */
+
+int cx_alloc_arrays(rt_instance* S, const char* resource_location) {
+    int n = cx_n_components, k, failed = 0;
+    cx_private* P;
+    char* loc = NULL;
+    size_t len = resource_location ? strlen(resource_location) : 0;
+    if (rt_alloc_arrays(S, NULL) != RT_OK) return RT_ERROR; /* the composite's own arrays */
+    P = (cx_private*)S->alloc(S, 1, sizeof(cx_private));
+    if (!P) {
+        LOG_ERR(S, "out of memory while instantiating %s", S->m->model_identifier);
+        return RT_ERROR;
+    }
+    memset(P, 0, sizeof *P);
+    S->data = (double*)(void*)P;
+    P->subs = (cx_sub*)S->alloc(S, (size_t)n, sizeof(cx_sub));
+    if (!P->subs) {
+        LOG_ERR(S, "out of memory while instantiating %s", S->m->model_identifier);
+        return RT_ERROR;
+    }
+    memset(P->subs, 0, (size_t)n * sizeof(cx_sub));
+    if (resource_location) {
+        loc = (char*)S->alloc(S, len + 256, 1);
+        if (!loc) {
+            LOG_ERR(S, "out of memory while instantiating %s", S->m->model_identifier);
+            return RT_ERROR;
+        }
+    }
+    for (k = 0; k < n; k++) {
+        cx_sub* c = &P->subs[k];
+        rt_instance* s = &c->S;
+        const cx_component* comp = &cx_components[k];
+        c->parent = S;
+        c->index = k;
+        s->m = comp->m;
+        s->alloc = sub_alloc;
+        s->dealloc = sub_dealloc;
+        s->log = sub_log;
+        s->name = (char*)comp->name; /* not owned; the core never frees it */
+        s->is_cs = 1;
+        s->mode = M_STEP_COMPLETE;
+        s->log_mask = ~0u; /* the composite's rt_log filters */
+        P->n = k + 1;
+        if (loc) { /* resources/<component>/: each component's data table */
+            size_t m = len;
+            memcpy(loc, resource_location, len);
+            while (m > 0 && loc[m - 1] == '/') m--;
+            snprintf(loc + m, 255, "/%s/", comp->name);
+        }
+        if (rt_alloc_arrays(s, loc) != RT_OK) {
+            failed = 1;
+            break;
+        }
+        /* the component's states live in the composite state vector */
+        s->dealloc(s, s->x);
+        s->x = S->x + comp->x_offset;
+    }
+    if (loc) S->dealloc(S, loc);
+    return failed ? RT_ERROR : RT_OK;
+}
+
+void cx_free_arrays(rt_instance* S) {
+    cx_private* P = priv(S);
+    int k;
+    if (P) {
+        if (P->subs) {
+            for (k = 0; k < P->n; k++) {
+                P->subs[k].S.x = NULL; /* not owned */
+                rt_free_arrays(&P->subs[k].S);
+            }
+            S->dealloc(S, P->subs);
+        }
+        S->dealloc(S, P);
+        S->data = NULL;
+    }
+    rt_free_arrays(S);
+}
+
+void cx_set_defaults(rt_instance* S) {
+    cx_private* P = priv(S);
+    int k;
+    rt_set_defaults(S);
+    for (k = 0; k < P->n; k++) {
+        rt_set_defaults(&P->subs[k].S);
+        P->subs[k].S.t = S->t;
+    }
+}
+
+/* The component parameters and steps from the composite parameter vector. */
+static void sync_parameters(rt_instance* S) {
+    cx_private* P = priv(S);
+    int k;
+    for (k = 0; k < P->n; k++) {
+        rt_instance* s = &P->subs[k].S;
+        const cx_component* comp = &cx_components[k];
+        if (s->m->np > 0) memcpy(s->p, S->p + comp->p_offset, (size_t)s->m->np * sizeof(double));
+        s->h = S->p[comp->step_index];
+        rt_invalidate(s);
+    }
+}
+
+int cx_ensure_x0(rt_instance* S) {
+    cx_private* P = priv(S);
+    int k;
+    if (!S->x0_pending) return RT_OK;
+    sync_parameters(S);
+    for (k = 0; k < P->n; k++) {
+        P->subs[k].S.t = S->t; /* initialization: the start time of fmi2SetupExperiment */
+        P->subs[k].S.x0_pending = 1;
+        if (rt_ensure_x0(&P->subs[k].S) != RT_OK) return RT_ERROR;
+    }
+    S->x0_pending = 0;
+    rt_invalidate(S);
+    return RT_OK;
+}
+
+int cx_check_parameters(rt_instance* S) {
+    cx_private* P = priv(S);
+    int k;
+    if (rt_check_parameters(S) != RT_OK) return RT_ERROR; /* finite values, Ts > 0 */
+    sync_parameters(S);
+    for (k = 0; k < P->n; k++) {
+        rt_instance* s = &P->subs[k].S;
+        double r;
+        if (rt_check_parameters(s) != RT_OK) return RT_ERROR;
+        if (s->m->kind == RT_DISCRETE) {
+            r = S->h / s->h;
+            if (fabs(r - floor(r + 0.5)) > 1e-9 * r || r < 0.5) {
+                LOG_ERR(S, "the fused step Ts = %g s is not a multiple of %s.%s = %g s", S->h,
+                        cx_components[k].name, rt_var_name(s->m, rt_n_vr(s->m) - 1), s->h);
+                return RT_ERROR;
+            }
+        }
+    }
+    return RT_OK;
+}
+
+/* ---------------------------------------------------------------- evaluation */
+
+int cx_outputs(rt_instance* S) {
+    cx_private* P = priv(S);
+    if (S->y_ok) return RT_OK;
+    if (cx_ensure_x0(S) != RT_OK) return RT_ERROR;
+    if (cx_exchange_plan(S, P->subs) != RT_OK) return RT_ERROR;
+    S->y_ok = 1;
+    return RT_OK;
+}
+
+int cx_derivatives(rt_instance* S) {
+    LOG_ERR(S, "%s is a fused Co-Simulation FMU: it has no state derivatives",
+            S->m->model_identifier);
+    return RT_ERROR;
+}
+
+int cx_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy) {
+    (void)dx;
+    (void)du;
+    (void)dxdot;
+    (void)dy;
+    LOG_ERR(S, "%s is a fused Co-Simulation FMU: it has no directional derivatives",
+            S->m->model_identifier);
+    return RT_ERROR;
+}
+
+int cx_get_real(rt_instance* S, unsigned vr, double* value) {
+    int i;
+    switch (rt_classify(S->m, vr, &i)) {
+    case V_TIME: *value = S->t; return RT_OK;
+    case V_X:
+        if (cx_ensure_x0(S) != RT_OK) return RT_ERROR;
+        *value = S->x[i];
+        return RT_OK;
+    case V_U: *value = S->u[i]; return RT_OK;
+    case V_Y:
+        if (cx_outputs(S) != RT_OK) return RT_ERROR;
+        *value = S->y[i];
+        return RT_OK;
+    case V_P: *value = S->p[i]; return RT_OK;
+    case V_STEP: *value = S->h; return RT_OK;
+    default: return RT_ERROR;
+    }
+}
+
+/* One fused step of H = n Ts: at every t_k exchange (unless the values read before the step
+ * are still valid), then step every component from t_k by exactly Ts, as the master does.
+ * The fused FMU is a sampled system of period Ts: an importer's H that is n Ts up to
+ * rounding (fmpy passes t_{k+1} - t_k, which differs from 1e-3 in the last bits) is n
+ * periods of Ts, so the result does not depend on the importer's time arithmetic. The
+ * components keep their own clocks (t_k + Ts, as each separate FMU would); S->t follows the
+ * importer (t0 + H) for fmi2DoStep's time check. */
+int cx_do_step(rt_instance* S, double t0, double H) {
+    cx_private* P = priv(S);
+    double r = H / S->h, tk;
+    long long j, n = (long long)floor(r + 0.5);
+    int k;
+    if (n < 1 || fabs(r - (double)n) > 1e-9 * (double)n) {
+        LOG_ERR(S, "communication step %g s is not a multiple of the fused step Ts = %g s", H,
+                S->h);
+        return RT_ERROR;
+    }
+    for (j = 0; j < n; j++) {
+        tk = j == 0 ? t0 : t0 + (double)j * S->h;
+        if (cx_outputs(S) != RT_OK) return RT_ERROR;
+        for (k = 0; k < P->n; k++)
+            if (rt_do_step(&P->subs[k].S, tk, S->h) != RT_OK) return RT_ERROR;
+        rt_invalidate(S);
+    }
+    S->t = t0 + H;
+    return RT_OK;
+}
+
+void cx_state_read(rt_instance* S, const void* buffer) {
+    cx_private* P = priv(S);
+    int k;
+    rt_state_read(S, buffer); /* x (shared with the components), u, p, t, Ts */
+    sync_parameters(S);
+    for (k = 0; k < P->n; k++) {
+        P->subs[k].S.t = S->t;
+        P->subs[k].S.x0_pending = 0; /* x came from the state; cx_ensure_x0 redoes it if due */
+    }
+}
