@@ -60,6 +60,22 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--json", action="store_true", help="print only the JSON object")
 
     sub.add_parser("params", help="print the default parameter set with the source of every value")
+
+    # -- cosim export (issue 11): the system for other tools
+    e = sub.add_parser("export", help="write a scenario as one fused FMU or as an SSP 1.0 package")
+    e.add_argument("scenario", help="scenario name (see `cosim list`) or TOML file")
+    eo = e.add_mutually_exclusive_group(required=True)
+    eo.add_argument("--fmu", metavar="OUT.fmu", help="fuse the components into one FMI 2.0 CS FMU")
+    eo.add_argument("--ssp", metavar="OUT.ssp", help="write an SSP 1.0 package (FMUs, .ssd, .ssv)")
+    e.add_argument("--only", metavar="A,B,...", default=None,
+                   help="--fmu: the components to fuse (default: all)")
+    e.add_argument("--fuse", metavar="A,B,...", default=None,
+                   help="--ssp: fuse these components into one FMU inside the package")
+    e.add_argument("--name", default="controller",
+                   help="--ssp --fuse: instance name of the fused component (default: controller)")
+    e.add_argument("--fmu-dir", default=None,
+                   help="FMU folder (default: the scenario's fmu_dir; build/fmus is built if missing)")
+    e.add_argument("--quiet", action="store_true", help="no progress output")
     return p
 
 
@@ -99,6 +115,9 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "bench":
         from .commands import bench
         return bench(args.names, json_only=args.json)
+    if args.command == "export":
+        from .commands import export
+        return export(args)
     if args.command == "validate":
         from .commands import validate
         return validate(args.fmus)

@@ -166,3 +166,40 @@ def bench(names: list[str], *, json_only: bool = False) -> int:
             merged[script.stem[6:]] = {"error": f"exit {proc.returncode}", "stderr": proc.stderr[-2000:]}
     print(json.dumps(merged, indent=2))
     return 1 if failed else 0
+
+
+def export(args) -> int:
+    """``cosim export``: a fused FMU (``--fmu``) or an SSP package (``--ssp``) of a scenario."""
+    from .api import ScenarioError, load_scenario, resolve
+    from .export import ExportError
+    from .export.fused import build_fused
+    from .export.ssp import build_ssp
+    from fmu_build.errors import BuildError
+
+    def names(v):
+        return [n.strip() for n in v.split(",") if n.strip()] if v else None
+
+    if args.fmu and args.fuse:
+        print("cosim export: --fuse goes with --ssp; with --fmu use --only", file=sys.stderr)
+        return 2
+    if args.ssp and args.only:
+        print("cosim export: --only goes with --fmu; with --ssp use --fuse", file=sys.stderr)
+        return 2
+    fmu_dir, rc = _prepare(args.scenario, args.fmu_dir, args.quiet, "cosim export")
+    if rc is not None:
+        return rc
+    try:
+        resolved = resolve(load_scenario(args.scenario), fmu_dir=fmu_dir)
+        if args.fmu:
+            out = build_fused(resolved, Path(args.fmu), only=names(args.only))
+        else:
+            out = build_ssp(resolved, Path(args.ssp), fuse=names(args.fuse), fused_name=args.name)
+    except (ScenarioError, ExportError) as e:
+        print(f"cosim export: {e}", file=sys.stderr)
+        return 2
+    except BuildError as e:
+        print(f"cosim export: compiling the fused FMU failed: {e}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"wrote {out}")
+    return 0

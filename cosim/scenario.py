@@ -95,8 +95,13 @@ def list_scenarios() -> list[tuple[str, str]]:
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Parse and schema-check a scenario file (or shipped scenario name); no FMU is opened."""
+    """Parse and schema-check a scenario file (or shipped scenario name, or an SSP package);
+    no FMU is opened."""
     path = scenario_path(path_or_name)
+    if path.suffix.lower() == ".ssp":  # an SSP package (cosim export --ssp), read back
+        from .export.ssp import load_ssp
+
+        return load_ssp(path)
     text = path.read_text()
     return parse_scenario(text, source=str(path), default_name=path.stem)
 
