@@ -1,0 +1,179 @@
+"""The fused FMU (cosim export --fmu): one FMI 2.0 CS FMU of a scenario's components.
+
+Bit-identity is the claim: the fused step makes the same runtime-core calls with the same
+values as the master through the separate FMUs, compiled from the same sources with the
+same flags, so every recorded number must be *equal* (not close), in our master and in
+fmpy's own CS loop (the fused FMU steps its components by exactly Ts, so fmpy's
+t_{k+1} - t_k step sizes, 1 ulp off 1 ms, do not matter).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zipfile
+
+import numpy as np
+import pytest
+
+from cosim.export import ExportError
+from cosim.export.fused import build_fused
+from cosim.export.system import fused_system
+from cosim.master import FmuError, simulate
+from cosim.resolve import read_model
+from cosim.scenario import FmuSpec, resolve
+
+from .conftest import CONTROLLERS
+
+
+def _alone(s, fmu, name="loop"):
+    """The scenario with only the fused FMU, recording the same variables."""
+    rec = [((name, f"{f}.{v}"), k) for (f, v), k in s.record]
+    return dataclasses.replace(s, fmus={name: FmuSpec(name, str(fmu))}, connections=[],
+                               record=rec, metrics={})
+
+
+def test_fused_loop_in_fmpy_equals_cosim_run_bit_for_bit(fused_loop, master_gs):
+    """fmpy.simulate_fmu (CS) of the whole loop fused: the pendulum swings up and balances,
+    and every recorded variable equals the master's run of the separate FMUs exactly."""
+    from fmpy import simulate_fmu
+
+    res = simulate_fmu(str(fused_loop), stop_time=10.0, step_size=0.001, output_interval=0.001,
+                       output=master_gs.names)
+    assert len(res) == len(master_gs.time) == 10001
+    np.testing.assert_array_equal(res["time"], master_gs.time)
+    for j, n in enumerate(master_gs.names):
+        np.testing.assert_array_equal(res[n], master_gs.values[:, j], err_msg=n)
+    # and it is the thesis's loop (5.2): switched to the cascade, pendulum within 3.2 deg
+    # through both pulses (thesis 3.1 deg), upright at the end
+    phase = res["supervisor.phase"]
+    assert phase[-1] == 2.0
+    after = res["time"] > res["time"][np.argmax(phase > 0.5)] + 0.2
+    assert np.degrees(np.max(np.abs(res["plant.q[8]"][after]))) < 3.2
+    assert abs(np.degrees(res["plant.q[8]"][-1])) < 1.0
+
+
+def test_fused_loop_in_the_master_is_bit_identical(fused_loop, resolved, master_gs):
+    s = resolved.scenario
+    res = simulate(resolve(_alone(s, fused_loop)))
+    for n in master_gs.names:
+        np.testing.assert_array_equal(res.get("loop." + n), master_gs.get(n), err_msg=n)
+
+
+def test_parameters_are_the_components_under_prefixed_names(fused_loop, resolved, master_gs):
+    """plant.m[9] etc. with unit and description; start values = the scenario's values;
+    setting one in the fused FMU does what setting it in the component does."""
+    from fmpy import simulate_fmu
+
+    info = read_model(fused_loop)
+    v = info.variables
+    plant = resolved.models["plant"].variables
+    assert v["plant.m[9]"].causality == "parameter"
+    assert v["plant.m[9]"].unit == plant["m[9]"].unit == "kg"
+    assert plant["m[9]"].description in v["plant.m[9]"].description
+    assert float(v["plant.m[9]"].start) == float(plant["m[9]"].start)
+    # the scenario's values (thesis-stabilization.toml), not the FMUs' defaults
+    assert float(v["supervisor.T_f"].start) == 0.1
+    assert float(v["disturbance.t_start[2]"].start) == 8.0
+    assert float(v["sensors.velocity_filter"].start) == 0.0
+    assert float(v["Ts"].start) == 0.001
+    assert float(v["plant.h_int"].start) == float(plant["h_int"].start)
+    # everything the scenario records is a variable of the fused FMU
+    assert all(f"{f}.{n}" in v for (f, n), _ in resolved.scenario.record)
+    # a parameter set in the fused FMU == the same parameter set in the scenario
+    s = dataclasses.replace(resolved.scenario, stop_time=0.3, fmus=dict(resolved.scenario.fmus))
+    spec = s.fmus["plant"]
+    s.fmus["plant"] = dataclasses.replace(spec, parameters={**spec.parameters, "m[9]": 0.25},
+                                          parameter_keys={**spec.parameter_keys, "m[9]": "m[9]"})
+    ref = simulate(resolve(s, fmu_dir=resolved.fmu_paths["plant"].parent))
+    res = simulate_fmu(str(fused_loop), stop_time=0.3, step_size=0.001, output_interval=0.001,
+                       start_values={"plant.m[9]": 0.25}, output=["plant.q[8]", "plant.tau[2]"])
+    np.testing.assert_array_equal(res["plant.q[8]"], ref.get("plant.q[8]"))
+    np.testing.assert_array_equal(res["plant.tau[2]"], ref.get("plant.tau[2]"))
+    # the change matters: the default mass gives another torque
+    assert np.max(np.abs(ref.get("plant.tau[2]") - master_gs.get("plant.tau[2]")[:301])) > 1e-6
+
+
+def test_fused_fmu_passes_fmpy_and_cosim_validation(fused_loop, fused_controller):
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    from fmu_build.validate import validate_fmu  # `cosim validate`: fmpy's + behaviour
+
+    for f in (fused_loop, fused_controller):
+        assert fmpy_validate(str(f)) == []
+        assert validate_fmu(f) == []
+        with zipfile.ZipFile(f) as zf:
+            names = zf.namelist()
+        # the sources to rebuild it elsewhere: one runtime core, the composite layer
+        assert {"sources/runtime.c", "sources/composite.c", "sources/fused_model.c",
+                "sources/CMakeLists.txt"} <= set(names)
+        assert sum(n.endswith("/runtime.c") for n in names) == 1
+
+
+def test_controller_fmu_has_one_feedthrough_hop(fused_controller):
+    """Inputs: the plant's q, qd (into sensors); supervisor.tau depends on them, the
+    trajectory outputs of the TVLQR depend on no input."""
+    info = read_model(fused_controller)
+    inputs = sorted(info.inputs)
+    assert inputs == sorted([f"sensors.q[{i}]" for i in range(1, 10)]
+                            + [f"sensors.qd[{i}]" for i in range(1, 10)])
+    assert info.feedthrough["supervisor.tau[1]"] == frozenset(inputs)
+    assert info.feedthrough["swingup.q_d[1]"] == frozenset()
+    assert "supervisor.tau_su[1]" in info.outputs  # internal connections stay observable
+
+
+def test_fused_controllers_are_stable_under_jacobi(fused_controller, resolved, master_gs):
+    """plant + fused controller + disturbance: bit-identical to the master in Gauss-Seidel;
+    under Jacobi (one step of delay for the one hop) the whole scenario still swings up,
+    switches and balances through both pulses, while the separate FMUs diverge."""
+    s = fused_system(resolved.scenario, fused_controller, CONTROLLERS)
+    r = resolve(s, fmu_dir=resolved.fmu_paths["plant"].parent)
+    gs = simulate(r)
+    for n in master_gs.names:
+        np.testing.assert_array_equal(gs.get(n.replace("swingup.", "controller.swingup.")
+                                             .replace("cascade.", "controller.cascade.")
+                                             .replace("supervisor.", "controller.supervisor.")),
+                                      master_gs.get(n), err_msg=n)
+    jac = simulate(r, coupling="jacobi")
+    phase = jac.get("controller.supervisor.phase")
+    assert phase[-1] == 2.0
+    t_switch = jac.time[np.argmax(phase > 0.5)]
+    # the step of delay shifts the switch (2.32 s Gauss-Seidel) by less than 0.3 s
+    assert abs(t_switch - master_gs.time[np.argmax(master_gs.get("supervisor.phase") > 0.5)]) < 0.3
+    after = jac.time > t_switch + 0.2
+    assert np.degrees(np.max(np.abs(jac.get("plant.q[8]")[after]))) < 3.5
+    with pytest.raises(FmuError, match="non-finite"):
+        simulate(resolved, coupling="jacobi", stop_time=0.5)
+
+
+def test_third_party_fmus_cannot_be_fused_and_are_named(fused_controller, resolved, tmp_path):
+    s = fused_system(resolved.scenario, fused_controller, CONTROLLERS)
+    r = resolve(s, fmu_dir=resolved.fmu_paths["plant"].parent)
+    with pytest.raises(ExportError, match=r"controller: controller.fmu .*not built by this "
+                       r"project's fmu_build"):
+        build_fused(r, tmp_path / "again.fmu")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_output_paths_and_names(resolved, tmp_path):
+    foreign = tmp_path / "foreign.fmu"
+    foreign.write_bytes(b"not ours")
+    with pytest.raises(ExportError, match="exists and is not an export of cosim"):
+        build_fused(resolved, foreign, only=["sensors", "swingup"])
+    assert foreign.read_bytes() == b"not ours"
+    with pytest.raises(ExportError, match="--only names nope, which is not a component"):
+        build_fused(resolved, tmp_path / "x.fmu", only=["sensors", "nope"])
+    with pytest.raises(ExportError, match="does not exist"):
+        build_fused(resolved, tmp_path / "no" / "x.fmu")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.fmu"]  # nothing half-written
+
+
+def test_cli_export_missing_fmus_is_a_clear_error(tmp_path, capsys):
+    from cosim.cli import main
+
+    out = tmp_path / "x.fmu"
+    rc = main(["export", "thesis-stabilization", "--fmu", str(out), "--fmu-dir",
+               str(tmp_path / "empty"), "--quiet"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "SphericalPendulumRobot.fmu" in err and "does not exist" in err
+    assert not out.exists()
