@@ -233,8 +233,10 @@ def system_structure(resolved: ResolvedScenario, sources: dict[str, str]) -> etr
 
 
 def build_ssp(resolved: ResolvedScenario, out: Path, *, fuse: list[str] | None = None,
-              fused_name: str = "controller") -> Path:
-    """Write the SSP of ``resolved`` (with the components ``fuse`` fused) to ``out``."""
+              fused_name: str = "controller", fused_fmu: Path | None = None) -> Path:
+    """Write the SSP of ``resolved`` (with the components ``fuse`` fused) to ``out``;
+    ``fused_fmu``: an FMU already built by :func:`~cosim.export.fused.build_fused` from
+    exactly ``fuse`` (else it is built here)."""
     from .fused import build_fused
     from .system import fused_system
 
@@ -244,7 +246,12 @@ def build_ssp(resolved: ResolvedScenario, out: Path, *, fuse: list[str] | None =
             if len(fuse) < 2:
                 raise ExportError(f"--fuse {','.join(fuse)}: name at least two components")
             fmu = Path(tmp) / f"{fused_name}.fmu"
-            build_fused(resolved, fmu, only=fuse)
+            if fused_fmu is None:
+                build_fused(resolved, fmu, only=fuse)
+            else:
+                import shutil
+
+                shutil.copyfile(fused_fmu, fmu)
             system = fused_system(resolved.scenario, fmu, fuse, fused_name)
             resolved = resolve(system)
         sources: dict[str, str] = {}

@@ -46,9 +46,10 @@ def fused_controller(resolved, export_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
-def ssp_fused(resolved, export_dir) -> Path:
+def ssp_fused(resolved, export_dir, fused_controller) -> Path:
     """The default scenario as an SSP with the controllers fused."""
-    return build_ssp(resolved, export_dir / "loop.ssp", fuse=CONTROLLERS)
+    return build_ssp(resolved, export_dir / "loop.ssp", fuse=CONTROLLERS,
+                     fused_fmu=fused_controller)
 
 
 @pytest.fixture(scope="session")
