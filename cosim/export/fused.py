@@ -197,7 +197,6 @@ class Fusion:
 def plan_fusion(resolved: ResolvedScenario, members: list[Member]) -> Fusion:
     s = resolved.scenario
     inside = {m.name for m in members}
-    idx = {m.name: k for k, m in enumerate(members)}
     internal = [c for c in s.connections if c.src[0] in inside and c.dst[0] in inside]
     conn_src = {c.dst: c.src for c in internal}
     states, inputs, outputs, params = [], [], [], []
@@ -221,7 +220,6 @@ def plan_fusion(resolved: ResolvedScenario, members: list[Member]) -> Fusion:
                      if b in ("x", "y") and m.info.variables[v].causality == "output"]
             for m in members}
     plan = schedule(internal, ft, outs, [m.name for m in members])
-    del idx
     return Fusion(members, states, inputs, outputs, params, plan, conn_src, s.step_size,
                   x_off, p_off, step_idx)
 
@@ -497,6 +495,10 @@ def build_fused(resolved: ResolvedScenario, out: Path, *, only: list[str] | None
             if n in files:
                 raise ExportError(f"{m.path.name}: source file {n} collides with another "
                                   "component's")
+            if n.endswith(".c") and b"CASADI_SYMBOL_EXPORT" in b:
+                # hidden like the runtime: a process that also loads the component's own FMU
+                # (or another build of it) must never bind one's functions to the other's
+                b = b"#define CASADI_SYMBOL_EXPORT /* hidden: fused FMU */\n" + b
             files[n] = b
             if n.endswith(".c"):
                 c_files.append(n)
