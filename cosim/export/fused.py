@@ -19,7 +19,9 @@ fused FMU is compiled from exactly those files:
 
 The fused step makes the same core calls with the same values as the master does through
 the separate FMUs, compiled by the same compiler with the same flags: the trajectories are
-bit-identical (tested in tests/export/test_fused.py).
+bit-identical (tested in tests/export/test_fused.py). Inside the fused FMU the exchange is
+always Gauss-Seidel (the scenario's order), whatever the scenario's ``coupling``: within one
+FMU there is nothing to delay.
 
 Variables of the fused FMU carry the component name as a prefix (``plant.m[9]``,
 ``cascade.e_z[1]``). Inputs: every input of a fused component that is connected from
@@ -215,6 +217,14 @@ def plan_fusion(resolved: ResolvedScenario, members: list[Member]) -> Fusion:
     for k, m in enumerate(members):
         step_idx.append(len(params))
         params.append((k, m.step_name))
+    for m in members:
+        if m.kind == "DISCRETE":
+            ts = _start(resolved, m, m.step_name)
+            r = s.step_size / ts
+            if not (ts > 0 and abs(r - round(r)) <= 1e-9 * r and round(r) >= 1):
+                raise ExportError(f"{s.source}: step_size = {s.step_size} s is not a multiple of "
+                                  f"{m.name}.{m.step_name} = {ts} s; the fused FMU steps "
+                                  "every component once per step")
     ft = {m.name: m.info.feedthrough for m in members}
     outs = {m.name: [v for v, (b, _) in m.block.items()
                      if b in ("x", "y") and m.info.variables[v].causality == "output"]

@@ -172,3 +172,24 @@ def test_bad_ssp_output_and_fuse(resolved, tmp_path):
     with pytest.raises(ExportError, match="at least two components"):
         build_ssp(resolved, tmp_path / "y.ssp", fuse=["sensors"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.ssp"]
+
+
+def test_package_of_the_separate_fmus_reads_back_as_the_same_scenario(resolved, master_gs,
+                                                                       tmp_path):
+    """Without --fuse: six components, 47 scalar connections, the scenario's parameters; read
+    back, the master runs it exactly as the original (Gauss-Seidel, first 0.5 s)."""
+    import dataclasses
+
+    out = build_ssp(resolved, tmp_path / "separate.ssp")
+    s = load_ssp(out)
+    orig = resolved.scenario
+    assert list(s.fmus) == list(orig.fmus)
+    assert [(c.src, c.dst) for c in s.connections] == [(c.src, c.dst) for c in orig.connections]
+    for name, spec in orig.fmus.items():
+        for p, v in spec.parameters.items():
+            assert s.fmus[name].parameters[p] == v
+    assert [r for r, _ in s.record] == [r for r, _ in orig.record]
+    assert s.metrics == orig.metrics
+    res = simulate(resolve(dataclasses.replace(s, stop_time=0.5)))
+    for n in res.names:
+        np.testing.assert_array_equal(res.get(n), master_gs.get(n)[:501], err_msg=n)
