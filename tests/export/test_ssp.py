@@ -176,7 +176,7 @@ def test_bad_ssp_output_and_fuse(resolved, tmp_path):
 
 def test_package_of_the_separate_fmus_reads_back_as_the_same_scenario(resolved, master_gs,
                                                                        tmp_path):
-    """Without --fuse: six components, 47 scalar connections, the scenario's parameters; read
+    """Without --fuse: the six components, every connection, the scenario's parameters; read
     back, the master runs it exactly as the original (Gauss-Seidel, first 0.5 s)."""
     import dataclasses
 
