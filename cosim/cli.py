@@ -73,8 +73,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="--ssp: fuse these components into one FMU inside the package")
     e.add_argument("--name", default="controller",
                    help="--ssp --fuse: instance name of the fused component (default: controller)")
-    e.add_argument("--fmu-dir", default=None,
-                   help="FMU folder (default: the scenario's fmu_dir; build/fmus is built if missing)")
+    e.add_argument("--fmu-dir", default=None, help="FMU folder (default: the scenario's "
+                   "fmu_dir; build/fmus is built if missing)")
     e.add_argument("--quiet", action="store_true", help="no progress output")
     return p
 

@@ -151,7 +151,10 @@ def read_members(resolved: ResolvedScenario, only: list[str] | None) -> list[Mem
     members, foreign = [], []
     for n in names:
         m = _read_member(n, resolved)
-        (foreign.append(f"{n}: {m}") if isinstance(m, str) else members.append(m))
+        if isinstance(m, str):
+            foreign.append(f"{n}: {m}")
+        else:
+            members.append(m)
     if foreign:
         raise ExportError("only FMUs built by this project (they ship their sources and "
                           "runtime) can be fused; these cannot:\n  " + "\n  ".join(foreign))
@@ -349,8 +352,9 @@ def model_description(resolved: ResolvedScenario, fu: Fusion, ident: str,
         structure.append("    <Outputs>")
         for i, d in output_index:
             if d:
-                structure.append(f'      <Unknown index="{i}" dependencies="{" ".join(map(str, d))}"'
-                                 f' dependenciesKind="{" ".join(["dependent"] * len(d))}"/>')
+                deps, kinds = " ".join(map(str, d)), " ".join(["dependent"] * len(d))
+                structure.append(f'      <Unknown index="{i}" dependencies="{deps}" '
+                                 f'dependenciesKind="{kinds}"/>')
             else:
                 structure.append(f'      <Unknown index="{i}" dependencies=""/>')
         structure += ["    </Outputs>", "    <InitialUnknowns>"]
@@ -361,9 +365,8 @@ def model_description(resolved: ResolvedScenario, fu: Fusion, ident: str,
     defn = SimpleNamespace(name=ident, description=f"{resolved.scenario.name}: {names} fused "
                            "into one FMU, stepped in the scenario's Gauss-Seidel order")
     xml = _xml_document(defn, interfaces, units, fu.step, sv, "\n".join(structure))
-    return re.sub(r'generationTool="[^"]*"',
-                  f'generationTool="{EXPORT_TOOL} (fused FMU of {_xml_attr(resolved.scenario.name)})"',
-                  xml, count=1)
+    tool = f"{EXPORT_TOOL} (fused FMU of {_xml_attr(resolved.scenario.name)})"
+    return re.sub(r'generationTool="[^"]*"', f'generationTool="{tool}"', xml, count=1)
 
 
 def _xml_attr(s: str) -> str:
@@ -396,7 +399,8 @@ def fused_model_c(fu: Fusion, ident: str, resolved: ResolvedScenario) -> str:
     body = ["    /* inputs of the fused FMU into the components */"]
     touched = []
     for e, (k, n) in enumerate(fu.inputs):
-        body.append(f"    c[{k}].S.u[{fu.members[k].block[n][1]}] = S->u[{e}]; /* {fu.qualified(k, n)} */")
+        body.append(f"    c[{k}].S.u[{fu.members[k].block[n][1]}] = S->u[{e}]; "
+                    f"/* {fu.qualified(k, n)} */")
         touched.append(k)
     body += [f"    rt_invalidate(&c[{k}].S);" for k in dict.fromkeys(touched)]
     body.append("    /* the scenario's Gauss-Seidel exchange (cosim.graph.schedule) */")

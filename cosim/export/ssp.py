@@ -285,8 +285,8 @@ def build_ssp(resolved: ResolvedScenario, out: Path, *, fuse: list[str] | None =
 def extract_ssp(path: Path) -> Path:
     """The SSP unpacked into a cache folder named by its content hash (reused)."""
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
-    dest = Path(tempfile.gettempdir()) / f"cosim-ssp-{os.getuid() if hasattr(os, 'getuid') else 0}" \
-        / digest
+    user = os.getuid() if hasattr(os, "getuid") else 0
+    dest = Path(tempfile.gettempdir()) / f"cosim-ssp-{user}" / digest
     if not (dest / "SystemStructure.ssd").is_file():
         dest.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{digest}-", dir=dest.parent))
