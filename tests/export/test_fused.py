@@ -177,3 +177,44 @@ def test_cli_export_missing_fmus_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "SphericalPendulumRobot.fmu" in err and "does not exist" in err
     assert not out.exists()
+
+
+def test_longer_communication_steps_reset_and_bad_steps(fused_loop, master_gs):
+    """A communication step of 2 Ts is two fused steps (the master's 1 ms run, every second
+    row, exactly); fmi2Reset starts over identically; a step that is not a multiple of Ts is
+    an fmi2Error that says so."""
+    import shutil
+
+    from fmpy import extract, read_model_description, simulate_fmu
+    from fmpy.fmi1 import FMICallException
+
+    from fmu_build.validate import LogCapture, open_instance
+
+    res = simulate_fmu(str(fused_loop), stop_time=1.0, step_size=0.002, output_interval=0.002,
+                       output=["plant.q[8]", "plant.tau[4]"])
+    np.testing.assert_array_equal(res["plant.q[8]"], master_gs.get("plant.q[8]")[:1001:2])
+    np.testing.assert_array_equal(res["plant.tau[4]"], master_gs.get("plant.tau[4]")[:1001:2])
+
+    md = read_model_description(str(fused_loop))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(fused_loop))
+    log = LogCapture()
+    fmu = open_instance(unzip, md, "CS", log)
+
+    def run(n):
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(n):
+            fmu.doStep(currentCommunicationPoint=k * 0.001, communicationStepSize=0.001)
+        return fmu.getReal([vr["plant.q[8]"], vr["plant.qd[8]"]])
+
+    first = run(50)
+    fmu.reset()
+    assert run(50) == first
+    assert first[0] == master_gs.get("plant.q[8]")[50]
+    with pytest.raises(FMICallException):
+        fmu.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.0015)
+    assert "communication step 0.0015 s is not a multiple of the fused step Ts" in log.text()
+    fmu.freeInstance()
+    shutil.rmtree(unzip, ignore_errors=True)
