@@ -436,18 +436,17 @@ def fused_model_c(fu: Fusion, ident: str, resolved: ResolvedScenario) -> str:
 {arr("char* const", "names", [_c_string(n) for n in names])}
 {arr("double", "p_start", p_start)}
 {arr("double", "u_start", u_start)}
+/* designated: fields a newer model.h adds are zero (no functions, no data table) */
 const rt_model rt_model_info = {{
-    {_c_string(ident)},
-    "@GUID@",
-    RT_DISCRETE,
-    {len(fu.states)}, {len(fu.inputs)}, {len(fu.outputs)}, {len(fu.params)}, 0,
-    names,
-    {"p_start" if p_start else "0"},
-    {"u_start" if u_start else "0"},
-    0,
-    {_c_double(fu.step)},
-    {{0, 0}}, {{0, 0}}, {{0, 0}}, {{0, 0}}, {{0, 0}}, {{0, 0}},
-    0, 0, 0, 0UL
+    .model_identifier = {_c_string(ident)},
+    .guid = "@GUID@",
+    .kind = RT_DISCRETE,
+    .nx = {len(fu.states)}, .nu = {len(fu.inputs)}, .ny = {len(fu.outputs)},
+    .np = {len(fu.params)}, .nc = 0,
+    .names = names,
+    .p_start = {"p_start" if p_start else "0"},
+    .u_start = {"u_start" if u_start else "0"},
+    .step_start = {_c_double(fu.step)}
 }};
 
 const cx_component cx_components[] = {{
