@@ -202,4 +202,8 @@ def export(args) -> int:
         return 1
     if not args.quiet:
         print(f"wrote {out}")
+        if args.ssp and not args.fuse:
+            print("note: engines that step Jacobi-style (OSP libcosim, fmpy.ssp) delay every "
+                  "feedthrough hop by one step; fuse the controllers (--fuse "
+                  "sensors,swingup,cascade,supervisor) so that the loop has one hop")
     return 0

@@ -193,3 +193,33 @@ def test_package_of_the_separate_fmus_reads_back_as_the_same_scenario(resolved, 
     res = simulate(resolve(dataclasses.replace(s, stop_time=0.5)))
     for n in res.names:
         np.testing.assert_array_equal(res.get(n), master_gs.get(n)[:501], err_msg=n)
+
+
+def test_an_ssp_without_our_annotation_reads_with_defaults(resolved, master_gs, tmp_path):
+    """Another tool's SSP (no org.sip-cosim.scenario annotation, inline parameter values):
+    components, connections, parameters and the step come from the SSP itself."""
+    src = build_ssp(resolved, tmp_path / "ours.ssp")
+    with zipfile.ZipFile(src) as zf:
+        files = {n: zf.read(n) for n in zf.namelist()}
+    ssd = etree.fromstring(files["SystemStructure.ssd"])
+    ann = ssd.find("ssd:Annotations", NS)
+    ssd.remove(ann)
+    # the disturbance's parameters inline instead of in a .ssv file
+    comp = ssd.find("ssd:System/ssd:Elements/ssd:Component[@name='disturbance']", NS)
+    binding = comp.find("ssd:ParameterBindings/ssd:ParameterBinding", NS)
+    ssv = etree.fromstring(files.pop(binding.get("source")))
+    del binding.attrib["source"]
+    etree.SubElement(binding, f"{{{NS['ssd']}}}ParameterValues").append(ssv)
+    files["SystemStructure.ssd"] = etree.tostring(ssd)
+    foreign = tmp_path / "foreign.ssp"
+    with zipfile.ZipFile(foreign, "w") as zf:
+        for n, b in files.items():
+            zf.writestr(n, b)
+    s = load_ssp(foreign)
+    assert s.coupling == "gauss-seidel" and s.step_size == 0.001 and s.stop_time == 10.0
+    assert s.record == [] and s.metrics == {}
+    assert s.fmus["disturbance"].parameters["t_start[2]"] == 8.0
+    import dataclasses
+
+    res = simulate(resolve(dataclasses.replace(s, stop_time=0.2)))  # records every output
+    np.testing.assert_array_equal(res.get("plant.q[8]"), master_gs.get("plant.q[8]")[:201])
