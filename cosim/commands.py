@@ -204,6 +204,6 @@ def export(args) -> int:
         print(f"wrote {out}")
         if args.ssp and not args.fuse:
             print("note: engines that step Jacobi-style (OSP libcosim, fmpy.ssp) delay every "
-                  "feedthrough hop by one step; fuse the controllers (--fuse "
+                  "feedthrough hop by one step; fuse the controllers (e.g. --fuse "
                   "sensors,swingup,cascade,supervisor) so that the loop has one hop")
     return 0
