@@ -24,6 +24,7 @@ a :class:`~cosim.scenario.Scenario`; a foreign SSP without it gets our defaults.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -253,7 +254,10 @@ def build_ssp(resolved: ResolvedScenario, out: Path, *, fuse: list[str] | None =
 
                 shutil.copyfile(fused_fmu, fmu)
             system = fused_system(resolved.scenario, fmu, fuse, fused_name)
-            resolved = resolve(system)
+            # the other components from where the scenario was resolved (--fmu-dir)
+            fmus = {n: (sp if n == fused_name else dataclasses.replace(
+                sp, file=str(resolved.fmu_paths[n].resolve()))) for n, sp in system.fmus.items()}
+            resolved = resolve(dataclasses.replace(system, fmus=fmus))
         sources: dict[str, str] = {}
         files: dict[str, bytes] = {}
         by_path: dict[Path, str] = {}

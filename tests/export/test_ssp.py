@@ -223,3 +223,14 @@ def test_an_ssp_without_our_annotation_reads_with_defaults(resolved, master_gs, 
 
     res = simulate(resolve(dataclasses.replace(s, stop_time=0.2)))  # records every output
     np.testing.assert_array_equal(res.get("plant.q[8]"), master_gs.get("plant.q[8]")[:201])
+
+
+def test_fused_ssp_takes_the_other_fmus_from_the_given_folder(resolved, fused_controller,
+                                                              tmp_path, monkeypatch):
+    """`--fmu-dir`: the package is built from the FMUs the scenario was resolved with, not
+    from its fmu_dir relative to the working directory."""
+    monkeypatch.chdir(tmp_path)  # no build/fmus here
+    out = build_ssp(resolved, tmp_path / "x.ssp", fuse=CONTROLLERS,
+                    fused_fmu=fused_controller)
+    with zipfile.ZipFile(out) as zf:
+        assert "resources/SphericalPendulumRobot.fmu" in zf.namelist()
