@@ -97,7 +97,8 @@ def test_cosim_run_of_the_ssp(ssp_fused, ours_jacobi, tmp_path, capsys):
     from cosim.results import read_csv
 
     out = tmp_path / "run"
-    rc = main(["run", str(ssp_fused), "--coupling", "jacobi", "--out", str(out), "--no-plots",
+    rc = main(["run", str(ssp_fused), "--coupling", "jacobi", "--allow-jacobi-delay", "--out", str(out),
+               "--no-plots",
                "--json", "--stop-time", "3.0"])
     assert rc == 0
     metrics = json.loads(capsys.readouterr().out)
