@@ -6,23 +6,45 @@ import sys
 from pathlib import Path
 
 
-def _prepare(name: str, fmu_dir_arg: str | None, quiet: bool, prog: str):
-    """Check the scenario (no FMU opened), then build the project's FMUs when the scenario uses
-    the project's folder. Returns ``(fmu_dir or None, exit code or None)``."""
+PROJECT_FMU_DIR = Path("build/fmus")  # where `cosim build` puts the project's FMUs
+
+
+def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog: str):
+    """Check the scenario(s) (no FMU opened), then build, in one report, the project FMUs they
+    take from build/fmus; nothing when every FMU is given elsewhere. Returns
+    ``(fmu_dir or None, exit code or None)``."""
     from .api import ScenarioError, load_scenario
 
-    try:
-        scenario = load_scenario(name)
-    except ScenarioError as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return None, 2
-    if fmu_dir_arg is not None:
-        return Path(fmu_dir_arg), None
-    if Path(scenario.fmu_dir) == Path("build/fmus"):  # the project's FMUs: build what changed
-        rc = build("build/fmus", quiet=quiet)
+    needed: dict[str, None] = {}
+    for name in [names] if isinstance(names, str) else names:
+        try:
+            scenario = load_scenario(name)
+        except ScenarioError as e:
+            print(f"{prog}: {e}", file=sys.stderr)
+            return None, 2
+        needed.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg)))
+    if needed:
+        rc = build(str(PROJECT_FMU_DIR), quiet=quiet, names=list(needed), prog=prog)
         if rc:
             return None, rc
-    return None, None  # the scenario's own fmu_dir
+    elif not quiet:
+        print(f"{prog}: no project FMU to build (the scenario takes none from {PROJECT_FMU_DIR})")
+    return (Path(fmu_dir_arg) if fmu_dir_arg is not None else None), None
+
+
+def project_fmus_needed(scenario, fmu_dir: str | None = None) -> list[str]:
+    """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus, in
+    its order: an FMU file given by another path, or not one of the project's, needs no build."""
+    from fmu_build.build import FMU_NAMES
+
+    base = Path(fmu_dir if fmu_dir is not None else scenario.fmu_dir)
+    project = PROJECT_FMU_DIR.resolve()
+    out = []
+    for spec in scenario.fmus.values():
+        p = Path(spec.file) if Path(spec.file).is_absolute() else base / spec.file
+        if p.suffix == ".fmu" and p.stem in FMU_NAMES and p.parent.resolve() == project:
+            out.append(p.stem)
+    return list(dict.fromkeys(out))
 
 
 def run(args) -> int:
@@ -77,10 +99,9 @@ def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = N
 
     from .api import FmuError, ScenarioError, compare as compare_table, compare_metrics
 
-    for n in names:
-        if (Path(n) / "metrics.json").is_file():  # an existing results folder: nothing to run
-            continue
-        _, rc = _prepare(n, fmu_dir, quiet or json_out, "cosim compare")
+    to_run = [n for n in names if not (Path(n) / "metrics.json").is_file()]  # not results folders
+    if to_run:  # one build report for every scenario
+        _, rc = _prepare(to_run, fmu_dir, quiet or json_out, "cosim compare")
         if rc is not None:
             return rc
     try:
@@ -104,17 +125,17 @@ def print_params() -> int:
     return 0
 
 
-def build(out: str, *, force: bool = False, quiet: bool = False) -> int:
-    from fmu_build.build import build_all
+def build(out: str, *, force: bool = False, quiet: bool = False, names: list[str] | None = None,
+          prog: str = "cosim build") -> int:
+    """Build the project's FMUs ``names`` (default: all) into ``out``: one line per FMU, "up to
+    date" or "rebuilt (reason)", and which swing-up trajectory was used."""
+    from fmu_build.build import build_report
 
     try:
-        paths = build_all(Path(out), force=force, progress=None if quiet else print)
+        build_report(Path(out), force=force, progress=None if quiet else print, names=names)
     except Exception as e:  # a failed build names the FMU and the compiler error
-        print(f"cosim build: {e}", file=sys.stderr)
+        print(f"{prog}: {e}", file=sys.stderr)
         return 1
-    if not quiet:
-        for p in paths:
-            print(p)
     return 0
 
 

@@ -28,6 +28,7 @@ from .codegen import (RUNTIME_DIR, RUNTIME_HEADERS, RUNTIME_SOURCES, continuous_
 from .compile import LARGE_SOURCE_BYTES, compile_shared_library, compiler_version, find_compiler
 from .definition import ContinuousDefinition, DiscreteDefinition
 from .errors import BuildError
+from .files import atomic_write, file_mode, file_sha256
 from .model_description import (BUILDER_VERSION, continuous_model_description,
                                 discrete_model_description, value_references)
 from .units import base_unit as _base_unit  # noqa: F401  (old import path)
@@ -36,7 +37,7 @@ from .units import derivative_unit  # noqa: F401  (old import path)
 DEFAULT_H_INT = 1e-4
 DATA_MAGIC = b"SIPDATA1"
 
-__all__ = ["BuildError", "build_fmu", "value_references"]
+__all__ = ["BuildError", "build_fmu", "build_fmu_status", "value_references"]
 
 
 def data_file_bytes(values) -> bytes:
@@ -160,15 +161,7 @@ def _write_zip(path: Path, members: dict[str, bytes]) -> None:
             zf.writestr(info, members[name])
 
 
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+_atomic_write = atomic_write  # old name
 
 
 def _platform() -> str:
@@ -189,7 +182,23 @@ def build_fmu(
     h_int: float | None = None,
     verbose: bool = False,
 ) -> Path:
-    """Build ``out_dir/<defn.name>.fmu`` and return its path.
+    """Build ``out_dir/<defn.name>.fmu`` and return its path (see :func:`build_fmu_status`)."""
+    return build_fmu_status(defn, out_dir, opt_level=opt_level, force=force, h_int=h_int,
+                            verbose=verbose)[0]
+
+
+def build_fmu_status(
+    defn: ContinuousDefinition | DiscreteDefinition,
+    out_dir: Path,
+    *,
+    opt_level: str = "-O2",
+    force: bool = False,
+    h_int: float | None = None,
+    verbose: bool = False,
+    inputs: dict[str, str] | None = None,
+    stamp_extra: dict | None = None,
+) -> tuple[Path, str]:
+    """Build ``out_dir/<defn.name>.fmu``; returns ``(path, "built" | "unchanged")``.
 
     A :class:`ContinuousDefinition` gives a Model Exchange + Co-Simulation FMU, a
     :class:`DiscreteDefinition` a Co-Simulation FMU (data table in ``resources/``).
@@ -198,6 +207,11 @@ def build_fmu(
     changed (a stamp file ``<name>.fmu.stamp`` sits next to the FMU). ``h_int`` is the
     default internal RK4 step of Co-Simulation (else ``defn.h_int`` if the definition has
     one, else 1e-4 s). Raises :class:`BuildError` with the compiler's stderr on failure.
+
+    ``inputs`` (file or setting -> digest, from :mod:`fmu_build.build`) and ``stamp_extra``
+    are recorded in the stamp: the next ``cosim build`` compares the inputs without
+    generating any code. "unchanged" means the generated code equals the stamp's, so the
+    FMU was kept and only the stamp refreshed.
     """
     t_start = time.perf_counter()
     h = float(h_int if h_int is not None else getattr(defn, "h_int", None) or DEFAULT_H_INT)
@@ -221,10 +235,15 @@ def build_fmu(
 
     if not force and fmu.is_file() and stamp_path.is_file():
         try:
-            if json.loads(stamp_path.read_text()).get("hash") == digest:
-                return fmu
+            old = json.loads(stamp_path.read_text())
         except (OSError, ValueError):
-            pass
+            old = {}
+        if old.get("hash") == digest and old.get("fmu_sha256") in (None, file_sha256(fmu)):
+            if inputs is not None or stamp_extra:  # refresh what the fast check compares
+                old.update(inputs=inputs, fmu_sha256=file_sha256(fmu), **(stamp_extra or {}))
+                _atomic_write(stamp_path, lambda p: p.write_text(json.dumps(old, indent=1)))
+            os.chmod(fmu, file_mode())  # FMUs of older builds were 0600
+            return fmu, "unchanged"
 
     c_files = [f for f in sources if f.endswith(".c")]
     with tempfile.TemporaryDirectory(prefix=f".{ident}-build-", dir=out_dir) as tmp:
@@ -254,8 +273,12 @@ def build_fmu(
             "files": {k: round(v, 3) for k, v in times.items()},
         },
         "source_bytes": {n: len(t) for n, t in gen.files.items()},
+        "fmu_sha256": file_sha256(fmu),
+        "inputs": inputs,
+        **(stamp_extra or {}),
     }
     _atomic_write(stamp_path, lambda p: p.write_text(json.dumps(stamp, indent=1)))
     if verbose:
         print(f"built {fmu} in {stamp['seconds']['total']} s")
-    return fmu
+    return fmu, "built"
+
