@@ -140,6 +140,9 @@ def build(out: str, *, force: bool = False, quiet: bool = False, names: list[str
 
 
 def validate(fmus: list[str]) -> int:
+    """One line per problem of each FMU (or "ok"); an unreadable, damaged or crashing FMU is
+    reported and the next one is still checked."""
+    from fmu_build.files import FmuArchiveError, check_fmu_archive
     from fmu_build.validate import validate_fmu
 
     bad = 0
@@ -148,7 +151,16 @@ def validate(fmus: list[str]) -> int:
             print(f"{f}: no such file (run `cosim build` to create the project's FMUs)")
             bad += 1
             continue
-        problems = validate_fmu(f)
+        try:
+            check_fmu_archive(f)
+        except FmuArchiveError as e:  # already one line naming the file
+            print(e)
+            bad += 1
+            continue
+        try:
+            problems = validate_fmu(f)
+        except Exception as e:  # noqa: BLE001 - a crash of one FMU must not stop the others
+            problems = [f"validation failed: {type(e).__name__}: {e}"]
         for pr in problems:
             print(f"{f}: {pr}")
         bad += bool(problems)

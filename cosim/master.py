@@ -334,7 +334,7 @@ class Master:
         return "Integer" if t == "Enumeration" else t
 
     def run(self, *, stop_time: float | None = None) -> SimulationResult:
-        from fmpy import extract
+        from fmu_build.files import FmuArchiveError, extract_fmu
 
         s = self.scenario
         t0, h = s.start_time, s.step_size
@@ -347,8 +347,12 @@ class Master:
             for name in self.order:
                 path = self.resolved.fmu_paths[name]
                 key = path.resolve()
-                if key not in unzip:
-                    unzip[key] = extract(str(path))
+                if key not in unzip:  # removed again below, also when extraction fails
+                    try:
+                        unzip[key] = extract_fmu(path)
+                    except FmuArchiveError as e:
+                        raise FmuError(name, str(path), "extracting the FMU", s.start_time, None,
+                                       [], str(e)) from None
                 insts[name] = _Instance(name, path, self.models[name].md, unzip[key])
             return self._run(insts, t0, h, n_steps, interval, t_init0)
         finally:

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from fmu_build.files import FmuArchiveError
+
 from .graph import find_algebraic_loop
 from .scenario_schema import (METRIC_SIGNALS, SIGNAL_SETTINGS, Connection, Scenario, ScenarioError,
                               _is_refs, _show, _typename, suggest)
@@ -54,8 +56,13 @@ class ModelInfo:
 
 
 def read_model(path: Path) -> ModelInfo:
+    """Raises :class:`fmu_build.files.FmuArchiveError` (one line) for an unreadable, non-zip
+    or damaged file: every member's CRC is checked here, before any results are written."""
     from fmpy import read_model_description
 
+    from fmu_build.files import check_fmu_archive
+
+    check_fmu_archive(path)
     md = read_model_description(str(path))
     variables = {v.name: v for v in md.modelVariables}
     ft: dict[str, frozenset[str] | None] = {}
@@ -172,6 +179,8 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
         if rp not in cache:
             try:
                 cache[rp] = read_model(p)
+            except FmuArchiveError as e:  # already one line: damaged FMU <path>: ...
+                raise s.error(key, str(e)) from None
             except Exception as e:  # fmpy raises plain Exceptions for broken files
                 raise s.error(key, f"{p} is not a readable FMU: {e}",
                               "an FMI 2.0 Co-Simulation FMU", BUILD_HINT) from None

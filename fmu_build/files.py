@@ -38,3 +38,93 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+# ------------------------------------------------------------------ reading FMU archives
+
+
+class FmuArchiveError(ValueError):
+    """An FMU file that cannot be read, is not a zip archive, or is damaged; the message is
+    one line naming the file (and the damaged member)."""
+
+
+REBUILD_HINT = "rebuild with `cosim build`"
+
+
+def _damaged(path, what: str) -> FmuArchiveError:
+    return FmuArchiveError(f"damaged FMU {path}: {what}; {REBUILD_HINT}")
+
+
+def _readable(path) -> None:
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except PermissionError:
+        raise FmuArchiveError(f"{path}: permission denied (the file is not readable by this "
+                              "user; check its mode with `ls -l`)") from None
+    except IsADirectoryError:
+        raise FmuArchiveError(f"{path}: is a folder, not an FMU file") from None
+    except FileNotFoundError:
+        raise FmuArchiveError(f"{path}: no such file") from None
+
+
+def _open_zip(path):
+    import zipfile
+
+    _readable(path)
+    if not zipfile.is_zipfile(path):
+        raise FmuArchiveError(f"{path}: not an FMU: the file is not a zip archive")
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        raise _damaged(path, str(e)) from None
+
+
+def _member_error(path, zf, info, sink) -> None:
+    """Read one member (CRC checked by zipfile), passing its blocks to ``sink``; a damaged
+    member becomes an :class:`FmuArchiveError` naming it."""
+    import zipfile
+    import zlib
+
+    try:
+        with zf.open(info) as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                sink(block)
+    except zipfile.BadZipFile as e:
+        what = "CRC error" if "CRC" in str(e) else str(e)
+        raise _damaged(path, f"{what} in {info.filename}") from None
+    except (zlib.error, EOFError, ValueError, NotImplementedError) as e:
+        raise _damaged(path, f"{info.filename} cannot be decompressed ({e})") from None
+
+
+def check_fmu_archive(path) -> None:
+    """Raise :class:`FmuArchiveError` unless ``path`` is a readable zip whose members all
+    decompress with the right CRC-32 (about 25 ms for the largest project FMU)."""
+    with _open_zip(path) as zf:
+        for info in zf.infolist():
+            _member_error(path, zf, info, lambda _b: None)
+
+
+def extract_fmu(path, prefix: str = "sip-cosim-fmu-") -> str:
+    """Unpack ``path`` into a new temporary folder and return it (the caller removes it). On
+    any failure (a damaged member, a full disk, Ctrl-C) the folder is removed before the
+    error propagates: no partial binary is left in the temporary folder."""
+    import shutil
+
+    root = Path(tempfile.mkdtemp(prefix=prefix))
+    try:
+        with _open_zip(path) as zf:
+            for info in zf.infolist():
+                target = (root / info.filename).resolve()
+                if root.resolve() not in target.parents and target != root.resolve():
+                    raise _damaged(path, f"member {info.filename} points outside the archive")
+                if info.is_dir():
+                    target.mkdir(parents=True, exist_ok=True)
+                    continue
+                target.parent.mkdir(parents=True, exist_ok=True)
+                with open(target, "wb") as out:
+                    _member_error(path, zf, info, out.write)
+    except BaseException:
+        shutil.rmtree(root, ignore_errors=True)
+        raise
+    return str(root)

@@ -12,7 +12,7 @@ from ctypes import POINTER, byref, c_double
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy import validation as fmpy_validation
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -259,13 +259,17 @@ def _check_behaviour(unzipdir, md, problems: list[str]) -> None:
 
 
 def validate_fmu(path: str | Path) -> list[str]:
-    """All problems found in the FMU at ``path`` (empty: it passed). A file that is not an FMU,
-    or an FMU without a binary for this platform, is reported as a problem, not raised."""
-    import zipfile
+    """All problems found in the FMU at ``path`` (empty: it passed). A file that is unreadable,
+    not an FMU or damaged (one line: "damaged FMU <path>: CRC error in <member>; rebuild ..."),
+    or an FMU without a binary for this platform, is reported as a problem, not raised. The
+    extraction folder is removed in every case."""
+    from .files import FmuArchiveError, check_fmu_archive, extract_fmu
 
     path = str(path)
-    if not zipfile.is_zipfile(path):
-        return ["not an FMU: the file is not a zip archive"]
+    try:
+        check_fmu_archive(path)  # before fmpy, whose errors on broken archives are raw
+    except FmuArchiveError as e:
+        return [str(e)]
     try:
         problems = list(fmpy_validation.validate_fmu(path))
         if problems:
@@ -275,7 +279,10 @@ def validate_fmu(path: str | Path) -> list[str]:
         return [f"cannot read the FMU: {e}"]
     if md.fmiVersion != "2.0":
         return [f"fmiVersion is {md.fmiVersion}, expected 2.0"]
-    unzipdir = extract(path)
+    try:
+        unzipdir = extract_fmu(path, prefix="sip-cosim-validate-")
+    except (FmuArchiveError, OSError) as e:
+        return [str(e)]
     try:
         _check_behaviour(unzipdir, md, problems)
     except Exception as e:  # noqa: BLE001 - e.g. no binary for this platform
@@ -284,4 +291,3 @@ def validate_fmu(path: str | Path) -> list[str]:
     finally:
         shutil.rmtree(unzipdir, ignore_errors=True)
     return problems
-
