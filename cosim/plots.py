@@ -28,6 +28,8 @@ def _mpl():
     import matplotlib
 
     matplotlib.use("Agg", force=True)
+    # a fixed title height: the automatic one measures every axis again at each draw (speed)
+    matplotlib.rcParams["axes.titley"] = 1.0
     import matplotlib.pyplot as plt
 
     return plt
@@ -50,21 +52,53 @@ def _mark(ax, t_switch, events=()):
         ax.axvline(te, color="0.7", lw=0.6, ls="--")
 
 
+# ---- speed (issue 10): a 10 s run has 10001 samples per line, the figures are 880 px wide.
+# Drawing every sample made the plots most of a no-change `cosim run`; min/max decimation
+# keeps the envelope of every pixel column, so the image is the same to the eye.
+MAX_POINTS = 2400  # per line: about 1.4 min/max pairs per pixel column at 8 in x 110 dpi
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
+    """``(t_k, y_k)`` of a 1-D series with at most ``max_points + 2`` points: the first and
+    last sample and the minimum and maximum of each of ``max_points / 2`` equal buckets, in
+    time order (a bucket with a NaN keeps its first NaN, so a gap stays a gap)."""
+    n = t.size
+    if n <= max_points:
+        return t, y
+    size = -(-n // (max_points // 2))  # samples per bucket
+    nb = -(-n // size)
+    pad = np.concatenate([y, np.full(nb * size - n, y[-1])]).reshape(nb, size)
+    base = np.arange(nb) * size
+    idx = np.concatenate([[0, n - 1], base + np.argmin(pad, axis=1), base + np.argmax(pad, axis=1)])
+    idx = np.unique(np.minimum(idx, n - 1))
+    return t[idx], y[idx]
+
+
 def _lines(ax, t, y, desired=None, labels=None):
     colors = [f"C{i}" for i in range(10)]
     for i in range(y.shape[1]):
         c = colors[i % 10]
-        ax.plot(t, y[:, i], color=c, lw=1.1, label=labels[i] if labels else None)
+        ax.plot(*decimate(t, y[:, i]), color=c, lw=1.1, label=labels[i] if labels else None)
         if desired is not None:
-            ax.plot(t, desired[:, i], color=c, lw=0.6, ls="--")
+            ax.plot(*decimate(t, desired[:, i]), color=c, lw=0.6, ls="--")
+
+
+def _layout(fig) -> None:
+    """Fixed margins in inches instead of ``tight_layout``, which draws the whole figure once
+    more to measure it (a third of the plotting time): room for the y label and the tick
+    labels on the left, the title on top, the time axis at the bottom."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=0.85 / w, right=1 - 0.15 / w, bottom=0.5 / h, top=1 - 0.35 / h,
+                        hspace=0.12 * len(fig.axes) / max(h / 2.6, 1))
 
 
 def _save(fig, path: Path) -> Path:
-    """Label the time axis, lay out, write atomically (temp file + rename), close."""
+    """Label the time axis, lay out, write atomically (temp file + rename), close. PNG
+    compression level 3 instead of 6: about half the encoding time, files 10 % larger."""
     fig.axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
+    _layout(fig)
     tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=110, pil_kwargs={"compress_level": 3})
     tmp.replace(path)
     _mpl().close(fig)
     return path

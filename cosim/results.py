@@ -195,6 +195,11 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
                                                                    results_root)
     _check_target(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    worker = None
+    if plots:  # forked now: imports matplotlib during the simulation, draws during the CSV
+        from .plot_worker import PlotWorker
+
+        worker = PlotWorker()
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{time.time_ns()}")
     tmp.mkdir()
     files: list[Path] = []
@@ -214,16 +219,19 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
         metrics["init_seconds"] = round(res.init_seconds, 4)
         metrics["loop_seconds"] = round(res.loop_seconds, 4)
         metrics["us_per_step"] = round(res.loop_seconds / max(res.steps, 1) * 1e6, 2)
+        if worker is not None:
+            worker.submit(tmp, res.time, res.as_dict(), scenario.metrics, scenario.limits,
+                          title=scenario.name, t_switch=metrics.get("switch_time_s"))
         files.append(write_csv(tmp / "timeseries.csv", res))
         if res.log:
             files.append(_write_text(tmp / "fmu_log.txt", _log_text(res)))
-        if plots:
-            from .plots import write_plots
-
-            files += write_plots(tmp, res.time, res.as_dict(), scenario.metrics, scenario.limits,
-                                 title=scenario.name, t_switch=metrics.get("switch_time_s"))
+        if worker is not None:
+            files += worker.result()
+            worker.close()
         files.append(_write_text(tmp / "metrics.json", _dump(metrics)))  # last: marks complete
     except BaseException as e:
+        if worker is not None:
+            worker.close(kill=True)
         partial = getattr(e, "partial", None) or res
         try:
             if partial is not None and partial.time.size:

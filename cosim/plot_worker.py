@@ -1,0 +1,98 @@
+"""Write a run's plots in a forked child process, concurrently with the rest of the run.
+
+Importing matplotlib (about 0.3 s) and drawing the four figures (about 0.5 s) used to follow
+the simulation and the CSV writing; both are CPU-bound Python, so a thread would not overlap
+them. :class:`PlotWorker` forks when the run starts (before any FMU is loaded), the child
+imports matplotlib while the parent simulates, then draws while the parent writes the CSV.
+:meth:`PlotWorker.result` returns the files, or raises the child's error. Where ``fork`` is
+not available (Windows, macOS default) the plots are written in-process, as before.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+class PlotWorkerError(RuntimeError):
+    """The plotting child failed; the message holds its traceback."""
+
+
+def _serve(conn, parent_end) -> None:
+    import signal
+    import traceback
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to report
+    parent_end.close()
+    try:
+        from .plots import _mpl, write_plots
+
+        _mpl()  # the import, while the parent simulates
+        try:
+            args, kwargs = conn.recv()
+        except EOFError:  # the run failed before plotting: nothing to do
+            return
+        conn.send(("ok", write_plots(*args, **kwargs)))
+    except BaseException:  # noqa: BLE001 - reported to the parent, which raises it
+        try:
+            conn.send(("error", traceback.format_exc()))
+        except OSError:
+            pass
+    finally:
+        conn.close()
+
+
+class PlotWorker:
+    """``submit(*write_plots arguments)``, later ``result()``; ``close()`` in every case."""
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self._conn = self._proc = None
+        self._sync: tuple | None = None
+        if "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
+            return
+        ctx = mp.get_context("fork")
+        parent, child = ctx.Pipe()
+        for stream in (sys.stdout, sys.stderr):  # else the child would flush them again
+            stream.flush()
+        self._proc = ctx.Process(target=_serve, args=(child, parent), name="cosim-plots",
+                                 daemon=True)
+        self._proc.start()
+        child.close()
+        self._conn = parent
+
+    def submit(self, *args, **kwargs) -> None:
+        if self._conn is None:
+            self._sync = (args, kwargs)
+        else:
+            self._conn.send((args, kwargs))
+
+    def result(self) -> list[Path]:
+        if self._conn is None:
+            from .plots import write_plots
+
+            args, kwargs = self._sync
+            return write_plots(*args, **kwargs)
+        try:
+            status, value = self._conn.recv()
+        except EOFError:
+            raise PlotWorkerError(f"the plotting process ended without an answer "
+                                  f"(exit code {self._proc.exitcode})") from None
+        if status != "ok":
+            raise PlotWorkerError(f"writing the plots failed:\n{value}")
+        return value
+
+    def close(self, *, kill: bool = False) -> None:
+        """Wait for the child (after :meth:`result`); ``kill``: the run failed, stop it now."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._proc is not None:
+            if kill:
+                self._proc.kill()
+            self._proc.join(timeout=5)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join()
+            self._proc = None
