@@ -49,6 +49,18 @@ def project_fmus_needed(scenario, fmu_dir: str | None = None) -> list[str]:
 
 def run(args) -> int:
     """``cosim run``: check the scenario, build what is missing, run, write the results folder."""
+    if args.no_plots:
+        return _run(args)
+    from . import plot_worker
+
+    plot_worker.prefork()  # first thing: the child imports matplotlib while this process works
+    try:
+        return _run(args)
+    finally:
+        plot_worker.discard()  # not used (the run failed before plotting): stop it
+
+
+def _run(args) -> int:
     import json
 
     from .api import DEFAULT_SCENARIO, FmuError, ScenarioError, run_scenario

@@ -42,6 +42,33 @@ def _serve(conn, parent_end) -> None:
         conn.close()
 
 
+_early: PlotWorker | None = None
+
+
+def prefork() -> None:
+    """Fork the plotting child now (``cosim run`` does this first thing, so that matplotlib is
+    imported while the parent imports numpy and fmpy and checks the build); the next
+    :func:`get` hands it out."""
+    global _early
+    if _early is None:
+        _early = PlotWorker()
+
+
+def get() -> PlotWorker:
+    """The child forked by :func:`prefork`, else a new one."""
+    global _early
+    worker, _early = _early, None
+    return worker if worker is not None else PlotWorker()
+
+
+def discard() -> None:
+    """Stop a preforked child that will not be used (the run failed before plotting)."""
+    global _early
+    if _early is not None:
+        _early.close(kill=True)
+        _early = None
+
+
 class PlotWorker:
     """``submit(*write_plots arguments)``, later ``result()``; ``close()`` in every case."""
 

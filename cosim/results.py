@@ -196,10 +196,10 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
     _check_target(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     worker = None
-    if plots:  # forked now: imports matplotlib during the simulation, draws during the CSV
-        from .plot_worker import PlotWorker
+    if plots:  # a forked child: imports matplotlib during the simulation, draws during the CSV
+        from . import plot_worker
 
-        worker = PlotWorker()
+        worker = plot_worker.get()
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{time.time_ns()}")
     tmp.mkdir()
     files: list[Path] = []

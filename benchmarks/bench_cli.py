@@ -1,0 +1,126 @@
+"""What a user waits for: a no-change ``cosim run`` of the default scenario (issue 10).
+
+Prints one JSON object. Every figure is measured in this run, on the project's FMUs in
+``build/fmus`` (built first, untimed, if anything changed), each command a fresh process
+started from the project folder, best (``*_s``) and median (``*_median_s``) of ``--repeat``:
+
+- ``no_change_run_s``: ``cosim run --quiet`` end to end (build check, simulation, CSV,
+  metrics, plots); ``no_change_run_no_plots_s`` the same with ``--no-plots``, so
+  ``plots_s`` is what the plots add;
+- ``loop_s``: the simulation loop's own time, from the ``metrics.json`` of those same runs
+  (``loop_seconds``), and ``loop_share`` = loop_s / no_change_run_s;
+- ``up_to_date_check_s``: :func:`fmu_build.build.build_report` of the scenario's FMUs when
+  nothing changed, timed inside a fresh process (imports of the check included, interpreter
+  start not); ``cosim_build_no_change_s``: the whole ``cosim build --quiet`` command;
+- ``python_startup_s``: ``python -c pass``, the floor of any command;
+- ``*_cpu_s``: CPU time (user + system, children included) of the same commands: on the
+  shared machine the wall times grow with the load (``load_average`` at the start), the CPU
+  times much less.
+
+Goals: no-change run at most 1.5 s with plots, the check at most 0.2 s (``goals``, ``met``).
+
+Usage: ``python benchmarks/bench_cli.py [--repeat 3] [--scenario thesis-stabilization]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COSIM = [sys.executable, "-m", "cosim.cli"]
+
+CHECK = """
+import sys, time
+t0 = time.perf_counter()
+from pathlib import Path
+from fmu_build.build import build_report
+lines = build_report(Path("build/fmus"), names=sys.argv[1].split(","))
+dt = time.perf_counter() - t0
+assert all(l.status == "up to date" and not l.reason for l in lines), [str(l) for l in lines]
+print(dt, "casadi" in sys.modules)
+"""
+
+
+def _timed(cmd: list[str]) -> tuple[float, float, str]:
+    """(wall s, CPU s of the child, stdout) of one command run from the project folder."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stdout
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--scenario", default="thesis-stabilization")
+    args = ap.parse_args()
+
+    sys.path.insert(0, str(ROOT))
+    from cosim.commands import project_fmus_needed
+    from cosim.scenario import load_scenario
+
+    names = project_fmus_needed(load_scenario(args.scenario))
+    load = os.getloadavg()[0]
+    _timed(COSIM + ["build", "--quiet"])  # untimed: afterwards nothing changed
+    _timed(COSIM + ["run", args.scenario, "--quiet", "--no-plots", "--stop-time", "0.01",
+                    "--out", tempfile.mkdtemp(prefix="bench-cli-warm-")])  # e.g. the C kernel
+
+    series: dict[str, list[float]] = {k: [] for k in (
+        "no_change_run", "no_change_run_no_plots", "up_to_date_check", "cosim_build_no_change",
+        "python_startup", "loop", "loop_no_plots", "no_change_run_cpu",
+        "no_change_run_no_plots_cpu", "up_to_date_check_cpu")}
+    casadi_imported = False
+    with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
+        for k in range(args.repeat):
+            for plots in (True, False):
+                out = Path(tmp) / f"run-{k}-{plots}"
+                cmd = COSIM + ["run", args.scenario, "--quiet", "--out", str(out)]
+                wall, cpu, _ = _timed(cmd if plots else cmd + ["--no-plots"])
+                loop = json.loads((out / "metrics.json").read_text())["loop_seconds"]
+                key = "no_change_run" if plots else "no_change_run_no_plots"
+                series[key].append(wall)
+                series[key + "_cpu"].append(cpu)
+                series["loop" if plots else "loop_no_plots"].append(loop)
+            _, cpu, text = _timed([sys.executable, "-c", CHECK, ",".join(names)])
+            dt, imported = text.split()
+            series["up_to_date_check"].append(float(dt))
+            series["up_to_date_check_cpu"].append(cpu)
+            casadi_imported |= imported == "True"
+            series["cosim_build_no_change"].append(_timed(COSIM + ["build", "--quiet"])[0])
+            series["python_startup"].append(_timed([sys.executable, "-c", "pass"])[0])
+
+    r = lambda v: round(v, 3)  # noqa: E731
+    out = {"benchmark": "cli_no_change_run", "scenario": args.scenario, "repeat": args.repeat,
+           "fmus_checked": names, "load_average": round(load, 2)}
+    for key, values in series.items():
+        out[f"{key}_s"] = r(min(values))
+        out[f"{key}_median_s"] = r(statistics.median(values))
+    out["plots_s"] = r(out["no_change_run_s"] - out["no_change_run_no_plots_s"])
+    out["loop_share"] = r(out["loop_s"] / out["no_change_run_s"])
+    out["up_to_date_check_share"] = r(out["up_to_date_check_s"] / out["no_change_run_s"])
+    out["no_change_run_over_loop"] = r(out["no_change_run_s"] / out["loop_s"])
+    out["no_change_run_over_python_startup"] = r(out["no_change_run_s"] / out["python_startup_s"])
+    out["check_imports_casadi"] = casadi_imported
+    out["goals"] = {"no_change_run_s": "<= 1.5", "up_to_date_check_s": "<= 0.2"}
+    out["met"] = {"no_change_run_s": out["no_change_run_s"] <= 1.5,
+                  "up_to_date_check_s": out["up_to_date_check_s"] <= 0.2}
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
