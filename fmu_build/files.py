@@ -44,15 +44,24 @@ def file_sha256(path: Path) -> str:
 
 
 class FmuArchiveError(ValueError):
-    """An FMU file that cannot be read, is not a zip archive, or is damaged; the message is
-    one line naming the file (and the damaged member)."""
+    """An FMU file that cannot be read, is not a zip archive, or is damaged. ``str(e)`` is one
+    line naming the file (and the damaged member), ``e.problem`` the same without the file."""
+
+    def __init__(self, message: str, problem: str | None = None):
+        super().__init__(message)
+        self.problem = problem or message
 
 
 REBUILD_HINT = "rebuild with `cosim build`"
 
 
 def _damaged(path, what: str) -> FmuArchiveError:
-    return FmuArchiveError(f"damaged FMU {path}: {what}; {REBUILD_HINT}")
+    return FmuArchiveError(f"damaged FMU {path}: {what}; {REBUILD_HINT}",
+                           f"damaged FMU: {what}; {REBUILD_HINT}")
+
+
+def _about(path, problem: str) -> FmuArchiveError:
+    return FmuArchiveError(f"{path}: {problem}", problem)
 
 
 def _readable(path) -> None:
@@ -60,12 +69,12 @@ def _readable(path) -> None:
         with open(path, "rb") as f:
             f.read(1)
     except PermissionError:
-        raise FmuArchiveError(f"{path}: permission denied (the file is not readable by this "
-                              "user; check its mode with `ls -l`)") from None
+        raise _about(path, "permission denied (the file is not readable by this user; check "
+                           "its mode with `ls -l`)") from None
     except IsADirectoryError:
-        raise FmuArchiveError(f"{path}: is a folder, not an FMU file") from None
+        raise _about(path, "is a folder, not an FMU file") from None
     except FileNotFoundError:
-        raise FmuArchiveError(f"{path}: no such file") from None
+        raise _about(path, "no such file") from None
 
 
 def _open_zip(path):
@@ -73,7 +82,7 @@ def _open_zip(path):
 
     _readable(path)
     if not zipfile.is_zipfile(path):
-        raise FmuArchiveError(f"{path}: not an FMU: the file is not a zip archive")
+        raise _about(path, "not an FMU: the file is not a zip archive")
     try:
         return zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, ValueError) as e:

@@ -260,7 +260,7 @@ def _check_behaviour(unzipdir, md, problems: list[str]) -> None:
 
 def validate_fmu(path: str | Path) -> list[str]:
     """All problems found in the FMU at ``path`` (empty: it passed). A file that is unreadable,
-    not an FMU or damaged (one line: "damaged FMU <path>: CRC error in <member>; rebuild ..."),
+    not an FMU or damaged (one line: "damaged FMU: CRC error in <member>; rebuild ..."),
     or an FMU without a binary for this platform, is reported as a problem, not raised. The
     extraction folder is removed in every case."""
     from .files import FmuArchiveError, check_fmu_archive, extract_fmu
@@ -269,7 +269,7 @@ def validate_fmu(path: str | Path) -> list[str]:
     try:
         check_fmu_archive(path)  # before fmpy, whose errors on broken archives are raw
     except FmuArchiveError as e:
-        return [str(e)]
+        return [e.problem]
     try:
         problems = list(fmpy_validation.validate_fmu(path))
         if problems:
@@ -281,8 +281,10 @@ def validate_fmu(path: str | Path) -> list[str]:
         return [f"fmiVersion is {md.fmiVersion}, expected 2.0"]
     try:
         unzipdir = extract_fmu(path, prefix="sip-cosim-validate-")
-    except (FmuArchiveError, OSError) as e:
-        return [str(e)]
+    except FmuArchiveError as e:
+        return [e.problem]
+    except OSError as e:
+        return [f"cannot extract the FMU: {e}"]
     try:
         _check_behaviour(unzipdir, md, problems)
     except Exception as e:  # noqa: BLE001 - e.g. no binary for this platform

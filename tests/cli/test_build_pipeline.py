@@ -186,7 +186,7 @@ def test_a_damaged_fmu_leaves_nothing_in_the_temporary_folder(law_fmus, tmp_path
     from fmu_build.validate import validate_fmu
 
     (problem,) = validate_fmu(f)
-    assert problem.startswith(f"damaged FMU {f}")
+    assert problem.startswith("damaged FMU: ") and member in problem
     assert list(tmp.iterdir()) == []
     d = extract_fmu(law_fmus / "Supervisor.fmu")  # an intact FMU: the same files as zipfile's
     with zipfile.ZipFile(law_fmus / "Supervisor.fmu") as zf:
