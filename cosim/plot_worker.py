@@ -5,7 +5,8 @@ the simulation and the CSV writing; both are CPU-bound Python, so a thread would
 them. :class:`PlotWorker` forks when the run starts (before any FMU is loaded), the child
 imports matplotlib while the parent simulates, then draws while the parent writes the CSV.
 :meth:`PlotWorker.result` returns the files, or raises the child's error. Where ``fork`` is
-not available (Windows, macOS default) the plots are written in-process, as before.
+not available (Windows, macOS default), or when the process runs other threads (a fork could
+inherit a held lock), the plots are written in-process, as before.
 """
 
 from __future__ import annotations
@@ -74,10 +75,12 @@ class PlotWorker:
 
     def __init__(self) -> None:
         import multiprocessing as mp
+        import threading
 
         self._conn = self._proc = None
         self._sync: tuple | None = None
-        if "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
+        if ("fork" not in mp.get_all_start_methods() or sys.platform == "darwin"
+                or threading.active_count() > 1):  # forking a threaded process can deadlock
             return
         ctx = mp.get_context("fork")
         parent, child = ctx.Pipe()

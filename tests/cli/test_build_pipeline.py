@@ -357,3 +357,89 @@ def test_catalog_names_match_the_definitions(pset):
     assert set(B.FMU_NAMES) == set(PLANTS) | set(controller_definitions(pset)) | set(B.TVLQR_NAMES)
     with pytest.raises(B.BuildError, match="unknown FMU"):
         B.build_report(ROOT / "build" / "nothing", names=["NoSuchFMU"])
+
+
+def test_trajectory_line_says_re_solved_when_the_parameters_differ(monkeypatch, tmp_path, pset):
+    import pyfmu_controllers.trajectory as T
+
+    committed = T.load_trajectory()
+
+    class Other:  # a parameter set the committed artifact was not computed for
+        def hash(self):
+            return "f" * 64
+
+    solved = []
+    monkeypatch.setattr(T, "ensure_trajectory", lambda p, **k: solved.append(k) or committed)
+    tr, line = B._trajectory(Other(), tmp_path / ".trajectory", None)
+    assert tr is committed and len(solved) == 1 and solved[0]["cache_dir"] == tmp_path / ".trajectory"
+    assert line.startswith("re-solved for parameter set ffffffffffffffff, now cached in ")
+    tr, line = B._trajectory(pset, tmp_path / ".trajectory", None)
+    assert line == "committed pyfmu_controllers/data/swingup_trajectory.npz" and len(solved) == 1
+
+
+# ------------------------------------------------------------------ item 12: the plots
+
+
+def test_decimation_keeps_the_envelope_and_the_image():
+    import numpy as np
+
+    from cosim import plots
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 10, 10001)
+    y = np.sin(3 * t) + 0.05 * rng.standard_normal(t.size)
+    y[4000] = 5.0  # a one-sample spike must survive
+    y[7000:7003] = np.nan  # a gap must stay a gap
+    td, yd = plots.decimate(t, y)
+    assert td.size <= plots.MAX_POINTS + 2 and np.all(np.diff(td) > 0)
+    assert (td[0], td[-1]) == (t[0], t[-1]) and np.nanmax(yd) == 5.0 and np.nanmin(yd) == np.nanmin(y)
+    assert np.isnan(yd).any()
+    size = -(-t.size // (plots.MAX_POINTS // 2))
+    for lo in range(0, t.size, size):  # every bucket's extremes are kept
+        seg = y[lo: lo + size]
+        if not np.isnan(seg).any():
+            assert seg.max() in yd and seg.min() in yd
+
+    plt = plots._mpl()
+
+    def image(tt, yy):
+        fig, ax = plt.subplots(figsize=(8, 2.6))
+        ax.plot(tt, yy, lw=1.1)
+        ax.set_ylim(-1.5, 5.5)
+        fig.canvas.draw()
+        a = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+        plt.close(fig)
+        return a
+
+    full, dec = image(t, y), image(td, yd)
+    differ = np.abs(full - dec).max(axis=2) > 64  # clearly different pixels
+    assert differ.mean() < 0.002, differ.mean()
+
+
+def test_plots_from_the_worker_equal_the_in_process_ones(tmp_path):
+    import numpy as np
+
+    from cosim import plot_worker, plots
+    from cosim.scenario import load_scenario
+
+    s = load_scenario("thesis-stabilization")
+    t = np.linspace(0, 3, 3001)
+    series = {f"{f}.{v}": np.sin((k + 1) * t) for k, (f, v) in enumerate(
+        s.metrics["q"] + s.metrics["qd"] + s.metrics["tau"])}
+    args = (s.metrics, s.limits)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    w = plot_worker.PlotWorker()
+    assert w._proc is not None  # pytest runs this test in its main thread only
+    w.submit(tmp_path / "a", t, series, *args, title="x", t_switch=1.0)
+    files = w.result()
+    w.close()
+    ref = plots.write_plots(tmp_path / "b", t, series, *args, title="x", t_switch=1.0)
+    assert [f.name for f in files] == [f.name for f in ref] and files
+    for f, r in zip(files, ref):
+        assert f.read_bytes() == r.read_bytes()
+    bad = plot_worker.PlotWorker()
+    bad.submit(tmp_path / "no such folder", t, series, *args, title="x", t_switch=1.0)
+    with pytest.raises(plot_worker.PlotWorkerError, match="FileNotFoundError"):
+        bad.result()
+    bad.close()
