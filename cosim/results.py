@@ -195,17 +195,17 @@ def run_scenario(path_or_name: str | Path, out_dir: str | Path | None = None, qu
                                                                    results_root)
     _check_target(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    worker = None
-    if plots:  # a forked child: imports matplotlib during the simulation, draws during the CSV
-        from . import plot_worker
-
-        worker = plot_worker.get()
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{time.time_ns()}")
     tmp.mkdir()
     files: list[Path] = []
     res: SimulationResult | None = None
     started = datetime.now().isoformat(timespec="seconds")
+    worker = None
     try:
+        if plots:  # a forked child: imports matplotlib during the simulation, draws during the CSV
+            from . import plot_worker
+
+            worker = plot_worker.get()
         if scenario.text:
             files.append(_write_text(tmp / "scenario.toml", scenario.text))
         info = resolved.to_dict()
