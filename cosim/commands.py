@@ -28,7 +28,8 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
         if rc:
             return None, rc
     elif not quiet:
-        print(f"{prog}: no project FMU to build (the scenario takes none from {PROJECT_FMU_DIR})")
+        which = "the scenario takes" if isinstance(names, str) or len(names) == 1 else "the scenarios take"
+        print(f"{prog}: no project FMU to build ({which} none from {PROJECT_FMU_DIR})")
     return (Path(fmu_dir_arg) if fmu_dir_arg is not None else None), None
 
 
