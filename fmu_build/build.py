@@ -289,7 +289,12 @@ def build_report(out: Path, *, force: bool = False, progress: Callable[[str], No
     if unknown:
         raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; the project builds "
                          f"{', '.join(FMU_NAMES)}")
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise BuildError(f"{out} is a file, not a folder for the FMUs; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise BuildError(f"cannot create the FMU folder {out}: {e.strerror or e}") from None
     _imports.cache_clear()
     digests = _Inputs()
     lines: dict[str, BuildLine] = {}

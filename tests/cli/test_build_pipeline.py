@@ -443,3 +443,12 @@ def test_plots_from_the_worker_equal_the_in_process_ones(tmp_path):
     with pytest.raises(plot_worker.PlotWorkerError, match="FileNotFoundError"):
         bad.result()
     bad.close()
+
+
+def test_build_into_a_file_names_the_problem(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("")
+    assert commands.build(str(f)) == 1
+    assert capsys.readouterr().err == f"cosim build: {f} is a file, not a folder for the FMUs; choose another --out\n"
+    assert commands.build(str(f / "x")) == 1
+    assert capsys.readouterr().err == f"cosim build: cannot create the FMU folder {f / 'x'}: Not a directory\n"
