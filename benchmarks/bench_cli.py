@@ -15,7 +15,10 @@ started from the project folder, best (``*_s``) and median (``*_median_s``) of `
 - ``python_startup_s``: ``python -c pass``, the floor of any command;
 - ``*_cpu_s``: CPU time (user + system, children included) of the same commands: on the
   shared machine the wall times grow with the load (``load_average`` at the start), the CPU
-  times much less.
+  times much less;
+- ``no_change_run_two_idle_cores_estimate_s``: the wall time of the run with plots on two idle
+  cores, from CPU-time marks of the parent and the plotting child (:func:`critical_path`),
+  with its components ``no_change_run_parent_cpu_*``, ``no_change_run_child_*``.
 
 Goals: no-change run at most 1.5 s with plots, the check at most 0.2 s (``goals``, ``met``).
 
@@ -48,6 +51,63 @@ dt = time.perf_counter() - t0
 assert all(l.status == "up to date" and not l.reason for l in lines), [str(l) for l in lines]
 print(dt, "casadi" in sys.modules)
 """
+
+# One no-change `cosim run` in-process with CPU-time marks, parent and plotting child (a forked
+# child's CPU clock starts at 0). Wall times on a loaded machine say little; this says what
+# the run costs on two idle cores: the parent up to the fork, to the hand-over of the data
+# and to the end of its own work; the child's matplotlib import and its drawing.
+TIMELINE = """
+import json, sys, time
+marks = {}
+import cosim.plot_worker as W
+serve = W._serve
+def timed_serve(conn, parent_end):
+    import cosim.plots as P
+    P._mpl()
+    child = {"import": time.process_time()}
+    write = P.write_plots
+    def timed_write(*a, **k):
+        t0 = time.process_time()
+        r = write(*a, **k)
+        child["draw"] = time.process_time() - t0
+        with open(sys.argv[2], "w") as f:
+            json.dump(child, f)
+        return r
+    P.write_plots = timed_write
+    serve(conn, parent_end)
+W._serve = timed_serve
+prefork = W.prefork
+def timed_prefork():
+    marks["fork"] = time.process_time()
+    prefork()
+W.prefork = timed_prefork
+submit, result = W.PlotWorker.submit, W.PlotWorker.result
+def timed_submit(self, *a, **k):
+    marks["submit"] = time.process_time()
+    submit(self, *a, **k)
+def timed_result(self):
+    marks["own_work_done"] = time.process_time()
+    return result(self)
+W.PlotWorker.submit, W.PlotWorker.result = timed_submit, timed_result
+from cosim.cli import main
+assert main(["run", sys.argv[1], "--quiet", "--out", sys.argv[3]]) == 0
+print(json.dumps(marks))
+"""
+
+
+def critical_path(scenario: str, tmp: Path) -> dict:
+    """CPU-time marks of one run (see TIMELINE) and the wall time they imply on two idle cores:
+    max(parent's own work, max(hand-over, fork + child import) + child drawing)."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    child_file = tmp / "child.json"
+    _, _, text = _timed([sys.executable, "-c", TIMELINE, scenario, str(child_file),
+                         str(tmp / "timeline-run")])
+    m, c = json.loads(text.strip().splitlines()[-1]), json.loads(child_file.read_text())
+    ready = max(m["submit"], m["fork"] + c["import"])
+    return {"parent_cpu_to_fork_s": m["fork"], "parent_cpu_to_handover_s": m["submit"],
+            "parent_cpu_own_work_s": m["own_work_done"], "child_import_cpu_s": c["import"],
+            "child_draw_cpu_s": c["draw"],
+            "two_idle_cores_estimate_s": max(m["own_work_done"], ready + c["draw"])}
 
 
 def _timed(cmd: list[str]) -> tuple[float, float, str]:
@@ -102,6 +162,8 @@ def main() -> int:
             casadi_imported |= imported == "True"
             series["cosim_build_no_change"].append(_timed(COSIM + ["build", "--quiet"])[0])
             series["python_startup"].append(_timed([sys.executable, "-c", "pass"])[0])
+            for key, v in critical_path(args.scenario, Path(tmp) / f"cp-{k}").items():
+                series.setdefault(f"no_change_run_{key[:-2]}", []).append(v)
 
     r = lambda v: round(v, 3)  # noqa: E731
     out = {"benchmark": "cli_no_change_run", "scenario": args.scenario, "repeat": args.repeat,
