@@ -84,11 +84,12 @@ _IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(\.*)([\w.]*)[ \t]+import[ \t]+(\([^)
                      r"|import[ \t]+([^\n#]+))", re.M)
 
 
+@functools.lru_cache(maxsize=None)  # cleared by every build_report
 def _module_file(module: str) -> Path | None:
-    base = ROOT / module.replace(".", "/")
-    for p in (base.with_suffix(".py"), base / "__init__.py"):
-        if p.is_file():
-            return p
+    base = f"{ROOT}/{module.replace('.', '/')}"
+    for p in (base + ".py", base + "/__init__.py"):
+        if os.path.isfile(p):
+            return Path(p)
     return None
 
 
@@ -144,7 +145,7 @@ def source_files(name: str) -> list[Path]:
         modules |= {_CONTROLLER_CATALOG} | import_closure(
             _imports(_CONTROLLER_CATALOG, cat) - laws - {_CONTROLLER_CATALOG}, exclude=laws)
         modules |= import_closure(DEFINITION_MODULES[name])
-    return sorted(_module_file(m) for m in modules)
+    return sorted({_module_file(m) for m in modules})
 
 
 def _data_files(name: str) -> list[Path]:
@@ -177,16 +178,30 @@ def _dist_version(package: str) -> str:
         return "unknown"
 
 
+def _compiler_identity(cc: str) -> str:
+    """The compiler binary (resolved path, size, modification time): an upgrade changes it.
+    Cheaper than running ``cc --version`` (which the generated-code hash still includes)."""
+    import shutil
+
+    path = shutil.which(cc) or cc
+    try:
+        real = os.path.realpath(path)
+        st = os.stat(real)
+    except OSError:
+        return f"{cc} (not found)"
+    return f"{real} {st.st_size} bytes, modified {st.st_mtime_ns}"
+
+
 class _Inputs:
     """Digests of the inputs, each file read once per :func:`build_report`."""
 
     def __init__(self) -> None:
-        from .compile import LARGE_SOURCE_BYTES, compiler_version, find_compiler
+        from .compile import LARGE_SOURCE_BYTES, find_compiler
 
         self._files: dict[Path, str] = {}
         cc = find_compiler()
         self.settings = {
-            "compiler": compiler_version(cc),
+            "compiler": _compiler_identity(cc),
             "flags": f"{OPT_LEVEL} (files over {LARGE_SOURCE_BYTES} bytes -O1)",
             "python": "%d.%d" % sys.version_info[:2],
             **{f"version of {p}": _dist_version(p) for p in ("casadi", "numpy", "scipy")},
@@ -296,6 +311,7 @@ def build_report(out: Path, *, force: bool = False, progress: Callable[[str], No
     except OSError as e:
         raise BuildError(f"cannot create the FMU folder {out}: {e.strerror or e}") from None
     _imports.cache_clear()
+    _module_file.cache_clear()
     digests = _Inputs()
     lines: dict[str, BuildLine] = {}
     todo: dict[str, tuple[str, dict[str, str]]] = {}
