@@ -127,18 +127,17 @@ def test_validate_of_an_unreadable_file_says_permission_denied(law_fmus, tmp_pat
 # ------------------------------------------------------------------ item 2: the checkout
 
 
-def _readme_commands() -> list[str]:
-    text = (ROOT / "README.md").read_text()
-    blocks = re.findall(r"```sh\n(.*?)```", text, re.S)
-    return [ln for b in blocks for ln in b.splitlines() if ln.startswith("python3 -m venv")]
-
-
 def test_readme_installs_editable_and_ci_runs_exactly_its_commands():
-    cmds = _readme_commands()
-    assert len(cmds) == 2 and all("pip install --quiet -e " in c for c in cmds)
+    readme = (ROOT / "README.md").read_text()
+    shell = "\n".join(re.findall(r"```(?:sh|bash|console)?\n(.*?)```", readme, re.S))
     ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines()
           if ln.startswith("python3 -m venv")]
-    assert ci == cmds
+    assert len(ci) == 2 and "cosim run" in ci[0] and "pytest" in ci[1]
+    for cmd in ci:  # CI runs the README's commands verbatim
+        assert cmd in shell.splitlines(), cmd
+    installs = [i for i in re.findall(r"pip install[^&\n]*", shell)  # of the checkout itself
+                if re.search(r"""\s['"]?\.(\[[^\]]*\])?['"]?(\s|$)""", i + " ")]
+    assert installs and all(" -e " in f"{i} " for i in installs), installs  # no copy of it
 
 
 def test_the_installed_package_reads_the_checkout(tmp_path):
