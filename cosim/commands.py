@@ -6,31 +6,67 @@ import sys
 from pathlib import Path
 
 
-def _prepare(name: str, fmu_dir_arg: str | None, quiet: bool, prog: str, json_out: bool = False):
-    """Check the scenario (no FMU opened), then build the project's FMUs when the scenario uses
-    the project's folder. Returns ``(fmu_dir or None, exit code or None)``."""
+PROJECT_FMU_DIR = Path("build/fmus")  # where `cosim build` puts the project's FMUs
+
+
+def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog: str,
+             json_out: bool = False):
+    """Check the scenario(s) (no FMU opened), then build, in one report, the project FMUs they
+    take from build/fmus; nothing when every FMU is given elsewhere. Returns
+    ``(fmu_dir or None, exit code or None)``."""
     from .api import ScenarioError, load_scenario
     from .errors import print_json_error, report
 
-    try:
-        scenario = load_scenario(name)
-    except ScenarioError as e:
-        report(prog, e, json_out)
-        return None, 2
-    if fmu_dir_arg is not None:
-        return Path(fmu_dir_arg), None
-    if Path(scenario.fmu_dir) == Path("build/fmus"):  # the project's FMUs: build what changed
-        rc = build("build/fmus", quiet=quiet)
+    needed: dict[str, None] = {}
+    for name in [names] if isinstance(names, str) else names:
+        try:
+            scenario = load_scenario(name)
+        except ScenarioError as e:
+            report(prog, e, json_out)
+            return None, 2
+        needed.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg)))
+    if needed:
+        rc = build(str(PROJECT_FMU_DIR), quiet=quiet, names=list(needed), prog=prog)
         if rc:
             if json_out:
                 print_json_error("BuildError", "building the project's FMUs into build/fmus "
                                  "failed (the compiler's message is on stderr)")
             return None, rc
-    return None, None  # the scenario's own fmu_dir
+    elif not quiet:
+        which = "the scenario takes" if isinstance(names, str) or len(names) == 1 else "the scenarios take"
+        print(f"{prog}: no project FMU to build ({which} none from {PROJECT_FMU_DIR})")
+    return (Path(fmu_dir_arg) if fmu_dir_arg is not None else None), None
+
+
+def project_fmus_needed(scenario, fmu_dir: str | None = None) -> list[str]:
+    """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus, in
+    its order: an FMU file given by another path, or not one of the project's, needs no build."""
+    from fmu_build.build import FMU_NAMES
+
+    base = Path(fmu_dir if fmu_dir is not None else scenario.fmu_dir)
+    project = PROJECT_FMU_DIR.resolve()
+    out = []
+    for spec in scenario.fmus.values():
+        p = Path(spec.file) if Path(spec.file).is_absolute() else base / spec.file
+        if p.suffix == ".fmu" and p.stem in FMU_NAMES and p.parent.resolve() == project:
+            out.append(p.stem)
+    return list(dict.fromkeys(out))
 
 
 def run(args) -> int:
     """``cosim run``: check the scenario, build what is missing, run, write the results folder."""
+    if args.no_plots:
+        return _run(args)
+    from . import plot_worker
+
+    plot_worker.prefork()  # first thing: the child imports matplotlib while this process works
+    try:
+        return _run(args)
+    finally:
+        plot_worker.discard()  # not used (the run failed before plotting): stop it
+
+
+def _run(args) -> int:
     import json
 
     from .api import DEFAULT_SCENARIO, FmuError, ScenarioError, run_scenario
@@ -94,7 +130,7 @@ def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = N
     from .errors import report
     from .results import IncompleteResultsError, read_results_metrics
 
-    built = False
+    to_run = []
     for n in names:
         if Path(n).is_dir():  # a results folder: nothing to run, but say now if it is unusable
             try:
@@ -103,12 +139,11 @@ def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = N
                 report("cosim compare", e, json_out)
                 return 2
             continue
-        # the project's FMUs are checked once, not once per scenario
-        _, rc = _prepare(n, fmu_dir if fmu_dir or not built else "build/fmus",
-                         quiet or json_out, "cosim compare", json_out)
+        to_run.append(n)
+    if to_run:  # the project's FMUs are checked once, in one report, for every scenario
+        _, rc = _prepare(to_run, fmu_dir, quiet or json_out, "cosim compare", json_out)
         if rc is not None:
             return rc
-        built = built or fmu_dir is None
     try:
         if json_out:
             print(json.dumps(compare_metrics(names, fmu_dir=fmu_dir, quiet=True), default=float))
@@ -216,21 +251,24 @@ def docs(fmu_dir: str, out: str, *, check: bool = False) -> int:
     return 0
 
 
-def build(out: str, *, force: bool = False, quiet: bool = False) -> int:
-    from fmu_build.build import build_all
+def build(out: str, *, force: bool = False, quiet: bool = False, names: list[str] | None = None,
+          prog: str = "cosim build") -> int:
+    """Build the project's FMUs ``names`` (default: all) into ``out``: one line per FMU, "up to
+    date" or "rebuilt (reason)", and which swing-up trajectory was used."""
+    from fmu_build.build import build_report
 
     try:
-        paths = build_all(Path(out), force=force, progress=None if quiet else print)
+        build_report(Path(out), force=force, progress=None if quiet else print, names=names)
     except Exception as e:  # a failed build names the FMU and the compiler error
-        print(f"cosim build: {e}", file=sys.stderr)
+        print(f"{prog}: {e}", file=sys.stderr)
         return 1
-    if not quiet:
-        for p in paths:
-            print(p)
     return 0
 
 
 def validate(fmus: list[str]) -> int:
+    """One line per problem of each FMU (or "ok"); an unreadable, damaged or crashing FMU is
+    reported and the next one is still checked."""
+    from fmu_build.files import FmuArchiveError, check_fmu_archive
     from fmu_build.validate import validate_fmu
 
     bad = 0
@@ -239,7 +277,16 @@ def validate(fmus: list[str]) -> int:
             print(f"{f}: no such file (run `cosim build` to create the project's FMUs)")
             bad += 1
             continue
-        problems = validate_fmu(f)
+        try:
+            check_fmu_archive(f)
+        except FmuArchiveError as e:  # already one line naming the file
+            print(e)
+            bad += 1
+            continue
+        try:
+            problems = validate_fmu(f)
+        except Exception as e:  # noqa: BLE001 - a crash of one FMU must not stop the others
+            problems = [f"validation failed: {type(e).__name__}: {e}"]
         for pr in problems:
             print(f"{f}: {pr}")
         bad += bool(problems)

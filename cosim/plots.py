@@ -31,7 +31,7 @@ from .limits import Limits
 from .metrics import DEG, joint_error, wrap
 
 CLIP = 1.5          # scaled plots: y range when a signal leaves it (beyond the limits of Table A.1)
-MAX_POINTS = 1600   # points per line on screen: about two per pixel column of an 8-inch figure
+MAX_POINTS = 2400   # points per line on screen: 1.5 min/max pairs per pixel column of an 8-inch figure
 DPI = 100
 AXIS_LABELS = [str(i) for i in range(1, 8)] + ["8 (pend.)", "9 (pend.)"]
 MAX_RECORDED_PANELS = 6
@@ -46,6 +46,10 @@ class _NoPyplot:
 
         fig = Figure(figsize=figsize)
         return fig, fig.subplots(*args, **kw)
+
+    @staticmethod
+    def close(fig) -> None:
+        """Nothing to release: no pyplot registry holds the figure."""
 
 
 def _mpl():
@@ -71,9 +75,12 @@ def decimate(t: np.ndarray, y: np.ndarray, n: int = MAX_POINTS) -> tuple[np.ndar
         return t, y
     m = t.size // k
     head = y2[: m * k].reshape(m, k, -1)
-    lo, hi = np.nanmin(head, axis=1), np.nanmax(head, axis=1)
+    gap = np.isnan(head).any(axis=1)  # a bucket with a NaN stays a gap (a diverged run ends)
+    safe = np.where(gap[:, None, :], 0.0, head)
+    lo = np.where(gap, np.nan, safe.min(axis=1))
+    hi = np.where(gap, np.nan, safe.max(axis=1))
     # in the order they occur, so a monotone stretch stays a line and does not zigzag
-    fall = np.nanargmax(head, axis=1) < np.nanargmin(head, axis=1)
+    fall = np.argmax(safe, axis=1) < np.argmin(safe, axis=1)
     first, second = np.where(fall, hi, lo), np.where(fall, lo, hi)
     tb = t[: m * k].reshape(m, k)
     td = np.column_stack([tb[:, 0], tb[:, k // 2]]).ravel()

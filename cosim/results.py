@@ -408,30 +408,44 @@ def _run_into(tmp: Path, out: Path, scenario: Scenario, resolved, master: Master
               plots: bool) -> RunResult:
     files: list[Path] = []
     started = datetime.now().isoformat(timespec="seconds")
-    if scenario.text:
-        files.append(_write_text(tmp / "scenario.toml", scenario.text))
-    info = resolved.to_dict()
-    info["run"] = {"coupling": master.coupling, "started": started, "exchange": master_plan(master),
-                   "versions": _versions()}
-    files.append(_write_text(tmp / "scenario.resolved.json", _dump(info)))
-    res = master.run()
+    worker = None
+    if plots:  # a forked child: imports matplotlib during the simulation, draws during the CSV
+        from . import plot_worker
+
+        worker = plot_worker.get()
+    try:
+        if scenario.text:
+            files.append(_write_text(tmp / "scenario.toml", scenario.text))
+        info = resolved.to_dict()
+        info["run"] = {"coupling": master.coupling, "started": started,
+                       "exchange": master_plan(master), "versions": _versions()}
+        files.append(_write_text(tmp / "scenario.resolved.json", _dump(info)))
+        res = master.run()
+    except BaseException:
+        if worker is not None:
+            worker.close(kill=True)
+        raise
     try:
         metrics = compute_metrics(res.as_dict(), res.time, scenario.metrics, scenario.limits,
                                   scenario=scenario.name, coupling=master.coupling,
                                   loop_seconds=res.loop_seconds, init_seconds=res.init_seconds,
                                   steps=res.steps)
+        if worker is not None:
+            worker.submit(tmp, res.time, res.as_dict(), scenario.metrics, scenario.limits,
+                          title=scenario.name, metrics=metrics,
+                          recorded_units=dict(zip(res.names, res.units)))
         files.append(write_csv(tmp / "timeseries.csv", res))
         if res.log:
             files.append(_write_text(tmp / "fmu_log.txt", _log_text(res)))
-        if plots:
-            from .plots import write_plots
-
-            files += write_plots(tmp, res.time, res.as_dict(), scenario.metrics, scenario.limits,
-                                 title=scenario.name, metrics=metrics,
-                                 recorded_units=dict(zip(res.names, res.units)))
+        if worker is not None:
+            files += worker.result()
+            worker.close()
+            worker = None
         files.append(_write_text(tmp / "metrics.json", _dump(metrics)))  # last: marks complete
         _publish(tmp, out)
     except BaseException as e:  # after the simulation: the whole recording is kept
+        if worker is not None:
+            worker.close(kill=True)
         e.partial = res
         raise
     files = [out / f.name for f in files]

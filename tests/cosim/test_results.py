@@ -195,6 +195,11 @@ def test_interrupt_leaves_a_complete_incomplete_folder(scenario_file, tmp_path, 
                 raise KeyboardInterrupt
 
             monkeypatch.setattr(cosim.plots, "write_plots", interrupted_plots)
+            # in this process (a Ctrl-C reaches the parent, never the plotting child)
+            import cosim.plot_worker
+
+            monkeypatch.setattr(cosim.plot_worker, "get",
+                                lambda: cosim.plot_worker.PlotWorker(fork=False))
         n_rows = 501
     out = tmp_path / "r"
     with pytest.raises(KeyboardInterrupt) as ei:
