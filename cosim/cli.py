@@ -40,9 +40,13 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress output")
 
     b = sub.add_parser("build", help="build every FMU (only what changed)")
-    b.add_argument("--out", default="build/fmus", help="output folder (default: build/fmus)")
+    b.add_argument("--out", default=None,
+                   help="output folder (default: build/fmus; with --from modelica: build/fmus-modelica)")
     b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
     b.add_argument("--quiet", action="store_true", help="no progress output")
+    b.add_argument("--from", dest="source", choices=["python", "modelica"], default="python",
+                   help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plant "
+                   "SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
 
     v = sub.add_parser("validate", help="run the project's compliance checks on FMUs")
     v.add_argument("fmus", nargs="+", metavar="FMU")
@@ -92,7 +96,7 @@ def _dispatch(argv: list[str] | None) -> int:
         return print_params()
     if args.command == "build":
         from .commands import build
-        return build(args.out, force=args.force, quiet=args.quiet)
+        return build(args.out, force=args.force, quiet=args.quiet, source=args.source)
     if args.command == "trajectory":
         from pyfmu_controllers.trajectory_cli import run_trajectory
         return run_trajectory(args)

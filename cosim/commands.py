@@ -104,9 +104,15 @@ def print_params() -> int:
     return 0
 
 
-def build(out: str, *, force: bool = False, quiet: bool = False) -> int:
-    from fmu_build.build import build_all
+def build(out: str | None, *, force: bool = False, quiet: bool = False, source: str = "python") -> int:
+    if source == "modelica":  # the second build route (issue 13): plant from modelica/SIPCosim
+        from fmu_build.from_modelica import build_from_modelica as build_all
 
+        out = out or "build/fmus-modelica"
+    else:
+        from fmu_build.build import build_all
+
+        out = out or "build/fmus"
     try:
         paths = build_all(Path(out), force=force, progress=None if quiet else print)
     except Exception as e:  # a failed build names the FMU and the compiler error
