@@ -200,6 +200,29 @@ def to_sx(model, name: str = "model") -> DaeSX:
                  p_default=np.array([values[i] for i in indep_idx], float), initial_residual=init)
 
 
+def parameter_values(model, name: str = "model") -> dict[str, float]:
+    """Every parameter of a translated model (scalar names) at its default, bindings evaluated
+    (e.g. the DH-frame values ``link1.comDH[k]`` of the records)."""
+    dae = to_sx(model, name)
+    all_names = scalar_names(model.parameters)
+    mx_all = ca.veccat(*[v.symbol for v in model.parameters])
+    values: list = []
+    for v in model.parameters:
+        values += _entries(v.value, v.symbol.numel())
+    defaults = dict(zip(dae.p_names, dae.p_default))
+    # evaluate every binding from the independent defaults (bindings may use other bindings)
+    indep = ca.MX.sym("indep", len(dae.p_names))
+    exprs = []
+    for n, val, sym in zip(all_names, values, ca.vertsplit(mx_all)):
+        exprs.append(ca.MX(val) if n not in defaults else sym)
+    full = ca.vertcat(*[indep[dae.p_names.index(n)] if n in defaults else ca.MX(0) for n in all_names])
+    g = ca.Function("g", [mx_all], [ca.vertcat(*exprs)])
+    for _ in range(10):
+        full = g(full)
+    out = np.array(ca.Function("h", [indep], [full])(dae.p_default)).ravel()
+    return dict(zip(all_names, out.tolist()))
+
+
 def eliminate(equations: list, unknowns: list) -> dict[int, ca.SX]:
     """Solve ``equations(unknowns) = 0`` symbolically, as a Modelica tool's tearing would.
 
