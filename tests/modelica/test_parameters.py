@@ -24,14 +24,8 @@ PLANTS = list(fm.MODELS)
 
 
 @pytest.fixture(scope="module")
-def values():
-    out = {}
-    for name in PLANTS:
-        try:
-            out[name] = fm.parameter_values(fm.translate(fm.MODELS[name]), name)
-        except fm.ModelicaError as e:
-            out[name] = e
-    return out
+def values(pymoca_models):
+    return {name: m if isinstance(m, Exception) else fm.parameter_values(m, name) for name, m in pymoca_models.items()}
 
 
 @pytest.fixture(scope="module")

@@ -53,15 +53,9 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def translated():
+def translated(pymoca_models):
     """name -> DaeSX or the ModelicaError (raised in the test that needs it)."""
-    out = {}
-    for name in CASES:
-        try:
-            out[name] = fm.to_sx(fm.translate(fm.MODELS[name]), name)
-        except fm.ModelicaError as e:
-            out[name] = e
-    return out
+    return {name: m if isinstance(m, Exception) else fm.to_sx(m, name) for name, m in pymoca_models.items()}
 
 
 def _get(translated, name):

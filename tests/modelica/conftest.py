@@ -1,0 +1,16 @@
+import pytest
+
+from fmu_build import from_modelica as fm
+
+
+@pytest.fixture(scope="session")
+def pymoca_models():
+    """Every continuous model of modelica/SIPCosim translated once by pymoca: name -> pymoca
+    model, or the ModelicaError with pymoca's message (raised by the test that needs it)."""
+    out = {}
+    for name, cls in fm.MODELS.items():
+        try:
+            out[name] = fm.translate(cls)
+        except fm.ModelicaError as e:
+            out[name] = e
+    return out
