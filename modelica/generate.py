@@ -114,7 +114,11 @@ def _c(name: str, k: int) -> str:
 def cross(a, b, k: int) -> str:
     """Component k (1-based) of a x b; a and b are callables k -> expression string."""
     i, j = {1: (2, 3), 2: (3, 1), 3: (1, 2)}[k]
-    return f"({a(i)}*{b(j)} - {a(j)}*{b(i)})"
+    t1 = None if "0" in (a(i), b(j)) else f"{a(i)}*{b(j)}"
+    t2 = None if "0" in (a(j), b(i)) else f"{a(j)}*{b(i)}"
+    if t1 and t2:
+        return f"({t1} - {t2})"
+    return f"({t1})" if t1 else (f"(-{t2})" if t2 else "0")
 
 
 def v(name: str):
@@ -231,7 +235,7 @@ def backward_pass(w: Writer, bodies: list[tuple[int, str, str | None]], last_fra
         rc = diff(f"c_{i}", f"p_{J}")
         if Jn is None:
             w.comment(f"body {i}: Newton-Euler balance, F_ext acts at the rod end")
-            w.vec(f"f_{i}", lambda k: f"F_{i}[{k}] - {Fe(k)}")
+            w.vec(f"f_{i}", lambda k: f"F_{i}[{k}] - {Fe(k)}" if k < 3 else f"F_{i}[{k}]")
             re_ = diff("p_e", f"p_{J}")
             w.vec(f"n_{i}", lambda k: f"N_{i}[{k}] + {cross(rc, v(f'F_{i}'), k)} - {cross(re_, Fe, k)}")
         else:
@@ -472,8 +476,9 @@ def elastic_model() -> str:
             "  output Real r[3](each unit=\"m\") \"tool attachment point p_0^t in frame 0\";\n"
             + "\n".join(w.decl) + "\n"
             "initial equation\n"
-            "  // links at q0, qd0; motors at rest where the springs hold the links against gravity:\n"
-            "  // theta = q0 + K^-1 g_r(q0) (fmu_build/model/system.py elastic_rest_motor_angles)\n"
+            "  // links at q0, qd0; motors at rest where the springs hold links 1..7 at rest (qdd = 0):\n"
+            "  // with the pendulum at rest in an equilibrium (the default q0) this is\n"
+            "  // theta = q0 + K^-1 g_r(q0) of the FMU (fmu_build/model/system.py elastic_rest_motor_angles)\n"
             "  for i in 1:9 loop\n    q[i] = q0[i];\n    qd[i] = qd0[i];\n  end for;\n"
             "  for i in 1:7 loop\n    thetad[i] = qd0[i];\n    der(qd[i]) = 0;\n  end for;\n"
             "equation\n" + "\n".join(w.eq) + "\n"

@@ -51,3 +51,48 @@ def test_no_library_is_needed_and_units_are_written_out():
         assert "Modelica." not in text.replace("Modelica.Units.SI", ""), f"{f.name} uses the MSL"
         for decl in re.findall(r"^\s*(?:final |parameter |input |output |discrete )*Real [^;]*;", text, re.M):
             assert "unit=" in decl.replace(" ", ""), f"{f.name}: {decl.strip()[:80]} has no unit"
+
+
+# Every model and block is either translated and checked (fmu_build.from_modelica.MODELS, see
+# test_translation.py) or listed here with the reason pymoca cannot translate it; the reason is
+# verified, and the class must still parse and flatten.
+NOT_TRANSLATED = {  # class -> pymoca's first error (sample() is the one behind all of them)
+    "SIPCosim.Blocks.Sensors": "'MX' object has no attribute '__div__'",  # '/' in bindings, then sample()
+    "SIPCosim.Blocks.Disturbance": "Unknown function sample",
+    "SIPCosim.Examples.JointPD": "Unknown function sample",
+    "SIPCosim.Examples.RobotWithSensorsAndDisturbance": "'MX' object has no attribute '__div__'",  # its Sensors
+}
+
+
+def _classes():
+    out = {}
+    for f in PKG.rglob("*.mo"):
+        if f.name == "package.mo":
+            continue
+        kind, name = CLASS_RE.search(f.read_text(encoding="utf-8")).groups()
+        out[".".join(f.relative_to(PKG.parent).with_suffix("").parts)] = kind
+    return out
+
+
+def test_every_model_is_translated_or_listed_with_its_reason():
+    from fmu_build.from_modelica import MODELS
+
+    models = {n for n, kind in _classes().items() if kind in ("model", "block")}
+    assert models == set(MODELS.values()) | set(NOT_TRANSLATED)
+
+
+@pytest.mark.parametrize("name", sorted(NOT_TRANSLATED))
+def test_sampled_classes_flatten_and_fail_translation_for_the_listed_reason(name):
+    from pymoca import ast, parser
+    from pymoca.tree import flatten
+
+    from fmu_build.from_modelica import ModelicaError, translate
+
+    tree = None
+    for f in sorted(PKG.rglob("*.mo")):
+        parsed = parser.parse(f.read_text(encoding="utf-8"))
+        tree = parsed if tree is None else (tree.extend(parsed) or tree)
+    flat = flatten(tree, ast.ComponentRef.from_string(name)).classes[name]
+    assert flat.equations  # the when-clauses survive flattening
+    with pytest.raises(ModelicaError, match=NOT_TRANSLATED[name]):
+        translate(name)

@@ -181,3 +181,28 @@ def test_translation_failure_carries_pymocas_message(tmp_path):
                               "  der(x) = -x;\nend U;\n")
     with pytest.raises(fm.ModelicaError, match="1 equations for 2 unknowns"):
         fm.translate("Bad.U", tmp_path)
+
+
+def test_elastic_initial_equations_give_the_fmus_rest_state(translated, pset):
+    """Initial equations + DAE, solved together (u = 0): the motors start where the FMU starts
+    them, theta = q0 + K^-1 g_r(q0) (system.elastic_rest_motor_angles)."""
+    dae = _get(translated, "SphericalPendulumRobotElastic")
+    w = ca.vertcat(dae.x, dae.xdot, dae.z)
+    eqs = ca.vertcat(dae.initial_residual, dae.residual)
+    assert eqs.numel() == w.numel()
+    u0 = np.zeros(dae.u.numel())
+    F = ca.Function("F", [w, dae.p], [ca.substitute(eqs, dae.u, u0)])
+    J = ca.Function("J", [w, dae.p], [ca.jacobian(ca.substitute(eqs, dae.u, u0), w)])
+    v = np.random.default_rng(0).uniform(0.1, 1.0, w.numel())
+    for _ in range(30):
+        step = spsolve(J(v, dae.p_default).sparse().tocsc(), np.array(F(v, dae.p_default)).ravel())
+        v = v - step
+        if np.max(np.abs(step)) < 1e-14 * (1 + np.max(np.abs(v))):
+            break
+    x0 = dict(zip(dae.x_names, v[:dae.x.numel()]))
+    q = ca.SX.sym("q", 9)
+    theta_py = np.array(ca.Function("t", [q], [system.elastic_rest_motor_angles(q, pset.params)])(pset.q0)).ravel()
+    theta_mo = np.array([x0[f"theta[{i}]"] for i in range(1, 8)])
+    assert np.array_equal([x0[f"q[{i}]"] for i in range(1, 10)], pset.q0)
+    np.testing.assert_allclose(theta_mo, theta_py, rtol=0, atol=1e-12)
+    assert np.max(np.abs(theta_mo - pset.q0[:7])) > 1e-4  # the springs do carry the gravity torques

@@ -185,8 +185,9 @@ model SphericalPendulumRobotElastic
   Real p_e[3](each unit="m") "end of the rod in frame 0 (p_0,s^e, 2.14, 2.41)";
   Real tau_m[7](each unit="N.m") "motor torque times gear ratio tau_m,s (4.26b), from the joint torque controller (4.27)";
 initial equation
-  // links at q0, qd0; motors at rest where the springs hold the links against gravity:
-  // theta = q0 + K^-1 g_r(q0) (fmu_build/model/system.py elastic_rest_motor_angles)
+  // links at q0, qd0; motors at rest where the springs hold links 1..7 at rest (qdd = 0):
+  // with the pendulum at rest in an equilibrium (the default q0) this is
+  // theta = q0 + K^-1 g_r(q0) of the FMU (fmu_build/model/system.py elastic_rest_motor_angles)
   for i in 1:9 loop
     q[i] = q0[i];
     qd[i] = qd0[i];
@@ -625,9 +626,9 @@ equation
   // body 9: Newton-Euler balance, F_ext acts at the rod end
   f_9[1] = F_9[1] - F_ext[1];
   f_9[2] = F_9[2] - F_ext[2];
-  f_9[3] = F_9[3] - 0;
-  n_9[1] = N_9[1] + ((c_9[2] - p_8[2])*F_9[3] - (c_9[3] - p_8[3])*F_9[2]) - ((p_e[2] - p_8[2])*0 - (p_e[3] - p_8[3])*F_ext[2]);
-  n_9[2] = N_9[2] + ((c_9[3] - p_8[3])*F_9[1] - (c_9[1] - p_8[1])*F_9[3]) - ((p_e[3] - p_8[3])*F_ext[1] - (p_e[1] - p_8[1])*0);
+  f_9[3] = F_9[3];
+  n_9[1] = N_9[1] + ((c_9[2] - p_8[2])*F_9[3] - (c_9[3] - p_8[3])*F_9[2]) - (-(p_e[3] - p_8[3])*F_ext[2]);
+  n_9[2] = N_9[2] + ((c_9[3] - p_8[3])*F_9[1] - (c_9[1] - p_8[1])*F_9[3]) - ((p_e[3] - p_8[3])*F_ext[1]);
   n_9[3] = N_9[3] + ((c_9[1] - p_8[1])*F_9[2] - (c_9[2] - p_8[2])*F_9[1]) - ((p_e[1] - p_8[1])*F_ext[2] - (p_e[2] - p_8[2])*F_ext[1]);
   // body 8: Newton-Euler balance with the cut force of joint 9
   f_8[1] = F_8[1] + f_9[1];
