@@ -132,9 +132,6 @@ class DaeSX:
     p_default: np.ndarray
     initial_residual: ca.SX
 
-    def function(self) -> ca.Function:
-        return ca.Function("F", [self.x, self.xdot, self.z, self.u, self.p], [self.residual])
-
 
 def to_sx(model, name: str = "model") -> DaeSX:
     """Expand pymoca's MX residual to SX and resolve the parameter bindings."""

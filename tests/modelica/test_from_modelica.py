@@ -95,3 +95,14 @@ def test_build_from_modelica_names_what_it_cannot_build(capsys):
 
     with pytest.raises(ModelicaError, match="no Modelica build route for \\['Sensors'\\]"):
         build_from_modelica(Path("unused"), names=["Sensors"])
+
+
+def test_cli_reports_a_missing_modelica_source(monkeypatch, tmp_path, capsys):
+    from fmu_build import from_modelica
+
+    monkeypatch.setattr(from_modelica, "modelica_dir", lambda: (_ for _ in ()).throw(
+        from_modelica.ModelicaError("modelica/SIPCosim/package.mo not found: the Modelica route needs a source checkout")))
+    assert main(["build", "--from", "modelica", "--out", str(tmp_path), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "cosim build: modelica/SIPCosim/package.mo not found" in err
+    assert not list(tmp_path.iterdir())  # nothing half-written
