@@ -54,7 +54,7 @@ def test_no_library_is_needed_and_units_are_written_out():
 
 
 # Every model and block is either translated and checked (fmu_build.from_modelica.MODELS, see
-# test_translation.py) or listed here with the reason pymoca cannot translate it; the reason is
+# and tests/modelica/conftest.py CONTINUOUS, see test_translation.py) or listed here with the reason pymoca cannot translate it; the reason is
 # verified, and the class must still parse and flatten.
 NOT_TRANSLATED = {  # class -> pymoca's first error (sample() is the one behind all of them)
     "SIPCosim.Blocks.Sensors": "'MX' object has no attribute '__div__'",  # '/' in bindings, then sample()
@@ -75,10 +75,10 @@ def _classes():
 
 
 def test_every_model_is_translated_or_listed_with_its_reason():
-    from fmu_build.from_modelica import MODELS
+    from .conftest import CONTINUOUS
 
     models = {n for n, kind in _classes().items() if kind in ("model", "block")}
-    assert models == set(MODELS.values()) | set(NOT_TRANSLATED)
+    assert models == set(CONTINUOUS.values()) | set(NOT_TRANSLATED)
 
 
 @pytest.mark.parametrize("name", sorted(NOT_TRANSLATED))

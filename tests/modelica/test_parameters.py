@@ -20,7 +20,7 @@ from fmu_build import from_modelica as fm
 from fmu_build.model import kinematics as kin
 from fmu_build.model.parameters import DATA_DIR, URDF_TO_DH
 
-PLANTS = list(fm.MODELS)
+PLANTS = list(fm.MODELS)  # the FMU plants (the experiment plant: its own test below)
 
 
 @pytest.fixture(scope="module")
@@ -144,3 +144,20 @@ def test_sampled_block_defaults_equal_the_python_laws(block):
     assert mo == py
     io = {n for n, s in cls.symbols.items() if {"input", "output"} & set(s.prefixes)}
     assert io == {v.name.split("[")[0] for v in law.inputs + law.outputs}
+
+
+def test_experiment_plant_has_the_scenarios_torque_loop_and_friction(values):
+    """Examples.ElasticExperimentPlant = the elastic plant with the [fmus.plant] parameters of
+    cosim/scenarios/thesis-experiment-friction.toml; everything else at the defaults."""
+    from .test_translation import experiment_plant_parameters
+
+    v = _get(values, "ElasticExperimentPlant")
+    base = _get(values, "SphericalPendulumRobotElastic")
+    changed = set()
+    for key, (rng, vals) in experiment_plant_parameters().items():
+        lo, hi = (int(x) for x in rng.split(".."))
+        for i, val in zip(range(lo, hi + 1), vals):
+            assert v[f"{key}[{i}]"] == val, f"{key}[{i}]"
+            changed.add(f"{key}[{i}]")
+    assert {n: x for n, x in v.items() if n not in changed} == {n: x for n, x in base.items() if n not in changed}
+    assert v["fc[1]"] == 0.0 and v["K_tau[1]"] == 10.0

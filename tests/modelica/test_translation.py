@@ -50,6 +50,18 @@ CASES = {
                                       + [f"theta[{i}]" for i in range(1, 8)] + [f"thetad[{i}]" for i in range(1, 8)],
                                       [f"tau[{i}]" for i in range(1, 8)] + ["F_ext[1]", "F_ext[2]"]),
 }
+CASES["ElasticExperimentPlant"] = CASES["SphericalPendulumRobotElastic"]
+
+
+def experiment_plant_parameters() -> dict[str, list[float]]:
+    """[fmus.plant] parameters of cosim/scenarios/thesis-experiment-friction.toml, by base name."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "cosim" / "scenarios" / "thesis-experiment-friction.toml"
+    with open(path, "rb") as f:
+        prm = tomllib.load(f)["fmus"]["plant"]["parameters"]
+    return {key.split("[")[0]: (key.split("[")[1].rstrip("]"), val) for key, val in prm.items()}
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +99,20 @@ def _random_case(name, rng, pset):
     if name == "SphericalPendulumRobot":
         x = np.r_[q, qd]
         return _rigid(Pr)(x, u), x, u, over
-    K_tau, D_tau = rng.uniform(0, 20, 7), rng.uniform(0, 400, 7)
-    over |= {**{f"K_tau[{i}]": K_tau[i - 1] for i in range(1, 8)}, **{f"D_tau[{i}]": D_tau[i - 1] for i in range(1, 8)}}
+    if name == "ElasticExperimentPlant":  # the scenario's values, set by the Modelica class itself
+        exp = experiment_plant_parameters()
+        flat = list(flatten(P))
+        fc = np.zeros(9)
+        lo = int(exp["fc"][0].split("..")[0])
+        fc[lo - 1:lo - 1 + len(exp["fc"][1])] = exp["fc"][1]
+        flat[n_fv:n_fv + 9] = np.zeros(9)
+        flat[n_fv + 9:n_fv + 18] = fc
+        Pr, over = unflatten(flat), {}
+        K_tau, D_tau = np.array(exp["K_tau"][1]), np.array(exp["D_tau"][1])
+    else:
+        K_tau, D_tau = rng.uniform(0, 20, 7), rng.uniform(0, 400, 7)
+        over |= {**{f"K_tau[{i}]": K_tau[i - 1] for i in range(1, 8)},
+                 **{f"D_tau[{i}]": D_tau[i - 1] for i in range(1, 8)}}
     x = np.r_[q, qd, q[:7] + rng.uniform(-0.01, 0.01, 7), qd[:7] + rng.uniform(-1, 1, 7)]
     return _elastic(Pr, K_tau, D_tau)(x, u), x, u, over
 
