@@ -9,8 +9,8 @@ gives it the FMU's variable names. ``fmu_build.fmu.build_fmu`` then generates C 
 FMU exactly as for the Python-built plants, so the two routes can be compared call by call.
 
 Only SphericalPendulumCartesian is built this way (the issue's minimum); the robot models are
-translated and checked in tests/modelica, but their elimination (about 480 unknowns) is not
-part of the build route.
+translated and checked in tests/modelica, but this elimination is quadratic in the number of
+unknowns and did not finish for the robot's 480 in 10 minutes, so they have no Modelica route.
 """
 
 from __future__ import annotations
