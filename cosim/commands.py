@@ -251,12 +251,28 @@ def docs(fmu_dir: str, out: str, *, check: bool = False) -> int:
     return 0
 
 
-def build(out: str, *, force: bool = False, quiet: bool = False, names: list[str] | None = None,
-          prog: str = "cosim build") -> int:
+def build(out: str | None, *, force: bool = False, quiet: bool = False,
+          names: list[str] | None = None, prog: str = "cosim build", source: str = "python") -> int:
     """Build the project's FMUs ``names`` (default: all) into ``out``: one line per FMU, "up to
-    date" or "rebuilt (reason)", and which swing-up trajectory was used."""
+    date" or "rebuilt (reason)", and which swing-up trajectory was used. ``source="modelica"``:
+    the plants that have a Modelica build route, from modelica/SIPCosim (issue 13)."""
+    if source == "modelica":
+        from fmu_build.from_modelica import build_from_modelica
+
+        out = out or "build/fmus-modelica"
+        try:
+            paths = build_from_modelica(Path(out), force=force, progress=None if quiet else print,
+                                        names=names)
+        except Exception as e:  # pymoca's or the compiler's message, naming the model
+            print(f"{prog}: {e}", file=sys.stderr)
+            return 1
+        if not quiet:
+            for p in paths:
+                print(p)
+        return 0
     from fmu_build.build import build_report
 
+    out = out or "build/fmus"
     try:
         build_report(Path(out), force=force, progress=None if quiet else print, names=names)
     except Exception as e:  # a failed build names the FMU and the compiler error
