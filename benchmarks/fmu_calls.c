@@ -1,7 +1,8 @@
 /* Times fmi2GetDerivatives, fmi2GetDirectionalDerivative and fmi2DoStep of an FMU binary
  * without any Python in the loop. Usage: fmu_calls <binary.so> <guid> <resource-uri> <vr-file>
  * vr-file: "nx nu" then nx state, nx derivative and nu input value references.
- * Prints one JSON object (microseconds per call). */
+ * Prints one JSON object (microseconds per call; jacobian_seed_by_seed_us: per whole Jacobian,
+ * one fmi2GetDirectionalDerivative per unit seed after each state change). */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -56,12 +57,26 @@ int main(int argc, char **argv) {
     t0 = now_us();
     for (int k = 0; k < N / 4; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDirectionalDerivative(me, vr_unknown, nx, vr_known, nx + nu, seed, dd); acc += dd[0]; }
     double t_dir = (now_us() - t0) / (N / 4);
+    /* the whole nx x (nx+nu) Jacobian as CVODE-type importers request it: after each state
+     * change, one call per unit seed (column) */
+    int J = N / 40;
+    double one = 1.0;
+    t0 = now_us();
+    for (int k = 0; k < J; k++) {
+        x[0] += 1e-12;
+        fmi2SetContinuousStates(me, x, nx);
+        for (int j = 0; j < nx + nu; j++) {
+            fmi2GetDirectionalDerivative(me, vr_unknown, nx, &vr_known[j], 1, &one, dd);
+            acc += dd[nx - 1];
+        }
+    }
+    double t_jac = (now_us() - t0) / J;
     int M = 2000;
     t0 = now_us();
     for (int k = 0; k < M; k++) fmi2DoStep(cs, k * 1e-3, 1e-3, fmi2True);
     double t_step = (now_us() - t0) / M;
-    printf("{\"derivatives_us\": %.4f, \"directional_derivative_us\": %.4f, \"cs_step_1ms_us\": %.3f, \"checksum\": %g}\n",
-           t_der, t_dir, t_step, acc);
+    printf("{\"derivatives_us\": %.4f, \"directional_derivative_us\": %.4f, \"jacobian_seed_by_seed_us\": %.3f, "
+           "\"cs_step_1ms_us\": %.3f, \"checksum\": %g}\n", t_der, t_dir, t_jac, t_step, acc);
     fmi2FreeInstance(me); fmi2FreeInstance(cs);
     return 0;
 }

@@ -1,8 +1,9 @@
-// Times pinocchio::aba on a serialized model: pinocchio_aba <model.bin>; prints microseconds per call.
+// Times pinocchio::aba and pinocchio::computeABADerivatives on a serialized model:
+// pinocchio_aba <model.bin>; prints "<aba us> <aba derivatives us> <checksum>".
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/serialization.hpp>
 #include <pinocchio/algorithm/aba.hpp>
-#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <chrono>
 #include <cstdio>
 int main(int argc, char** argv){
@@ -13,5 +14,15 @@ int main(int argc, char** argv){
   auto a = std::chrono::steady_clock::now();
   for (int k = 0; k < N; ++k) { q[0] += 1e-9; pinocchio::aba(model, data, q, v, tau); acc += data.ddq[8]; }
   auto b = std::chrono::steady_clock::now();
-  std::printf("%.4f %g\n", std::chrono::duration<double, std::micro>(b - a).count() / N, acc);
+  double t_aba = std::chrono::duration<double, std::micro>(b - a).count() / N;
+  int M = N / 4;
+  a = std::chrono::steady_clock::now();
+  for (int k = 0; k < M; ++k) {
+    q[0] += 1e-9;
+    pinocchio::computeABADerivatives(model, data, q, v, tau);  // ddq_dq, ddq_dv, Minv (= d ddq / d tau)
+    acc += data.ddq_dq(8, 0) + data.ddq_dv(8, 0) + data.Minv(8, 0);
+  }
+  b = std::chrono::steady_clock::now();
+  double t_der = std::chrono::duration<double, std::micro>(b - a).count() / M;
+  std::printf("%.4f %.4f %g\n", t_aba, t_der, acc);
 }

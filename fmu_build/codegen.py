@@ -1,7 +1,7 @@
 """The C sources of an FMU: CasADi-generated model code and the table ``model.c``.
 
 The generated part is only CasADi C (``<id>_ode``, ``<id>_out``, ``<id>_x0``,
-``<id>_checks``, ``<id>_fwd`` for plants; ``<id>_out``, ``<id>_update``, ``<id>_x0``,
+``<id>_checks``, ``<id>_fwd``, ``<id>_jac`` for plants; ``<id>_out``, ``<id>_update``, ``<id>_x0``,
 ``<id>_checks`` for controllers) plus the small table ``model.c`` (``rt_model_info``, see
 runtime/model.h); everything FMI-specific is the generic runtime in ``fmu_build/runtime``.
 """
@@ -52,7 +52,7 @@ def _c_double(v: float) -> str:
 
 
 def _continuous_functions(defn: ContinuousDefinition,
-                          ident: str) -> tuple[list[ca.Function], ca.Function]:
+                          ident: str) -> tuple[list[ca.Function], ca.Function, ca.Function]:
     x, u, p = defn.x, defn.u, defn.p
     xdot, y = column(defn.xdot), column(defn.y)
     c = ca.vertcat(*[chk.expr for chk in defn.checks]) if defn.checks else ca.SX(0, 1)
@@ -71,9 +71,13 @@ def _continuous_functions(defn: ContinuousDefinition,
         fwd = ca.Function(
             f"{ident}_fwd", [x, u, p, dx, du], [ca.jtimes(xdot, z, dz), ca.jtimes(y, z, dz)], CSE
         )
+        # the whole Jacobian d(xdot; y)/d(x; u), dense column-major, computed once per state by
+        # the runtime so that each directional derivative is a matrix-vector product
+        J = defn.jacobian if defn.jacobian is not None else ca.jacobian(ca.vertcat(xdot, y), z)
+        jac = ca.Function(f"{ident}_jac", [x, u, p], [ca.densify(J)], CSE)
     except RuntimeError as e:  # e.g. x0 or a check depending on states
         raise BuildError(f"{defn.name}: cannot build the CasADi functions: {e}") from e
-    return main, fwd
+    return main, fwd, jac
 
 
 def _discrete_functions(defn: DiscreteDefinition, ident: str) -> list[ca.Function]:
@@ -129,6 +133,7 @@ def _model_c(ident: str, kind: str, sizes: tuple[int, ...], names: list[str], in
         f"{{{ident}_{n}, {ident}_{n}_work}}" if slots.get(n) else "{0, 0}"
         for n in ("ode", "out", "x0", "checks", "fwd", "update")
     )
+    jac = f"{{{ident}_jac, {ident}_jac_work}}" if slots.get("jac") else "{0, 0}"
     includes = "\n".join(f'#include "{h}"' for h in headers)
     n_data, data_row, data_file, data_crc = data
     # the first line still names fmu_build.fmu: changing it would change every FMU
@@ -151,7 +156,8 @@ const rt_model rt_model_info = {{
     {"check_messages" if nc else "0"},
     {_c_double(step)},
     {fns},
-    {n_data}, {data_row}, {_c_string(data_file) if data_file else "0"}, {data_crc}UL
+    {n_data}, {data_row}, {_c_string(data_file) if data_file else "0"}, {data_crc}UL,
+    {jac}
 }};
 """
 
@@ -174,17 +180,18 @@ endif()
 def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
                        h_int: float) -> tuple[dict[str, str], list[str]]:
     """The generated sources/ files of a plant (name -> text) and the C files to compile."""
-    main, fwd = _continuous_functions(defn, ident)
+    main, fwd, jac = _continuous_functions(defn, ident)
     files: dict[str, str] = {}
     with tempfile.TemporaryDirectory() as tmp:
         files.update(_casadi_c(main, f"{ident}_model.c", f"{ident}_m_", Path(tmp)))
         files.update(_casadi_c([fwd], f"{ident}_fwd.c", f"{ident}_f_", Path(tmp)))
+        files.update(_casadi_c([jac], f"{ident}_jac.c", f"{ident}_j_", Path(tmp)))
     sizes = (len(defn.states), len(defn.inputs), len(defn.outputs), len(defn.parameters))
-    slots = dict.fromkeys(("ode", "out", "x0", "checks", "fwd"), True)
+    slots = dict.fromkeys(("ode", "out", "x0", "checks", "fwd", "jac"), True)
     files["model.c"] = _model_c(ident, "RT_CONTINUOUS", sizes, names, defn.inputs,
                                 defn.parameters, defn.checks, h_int, slots,
-                                [f"{ident}_model.h", f"{ident}_fwd.h"])
-    c_files = RUNTIME_SOURCES + [f"{ident}_model.c", f"{ident}_fwd.c", "model.c"]
+                                [f"{ident}_model.h", f"{ident}_fwd.h", f"{ident}_jac.h"])
+    c_files = RUNTIME_SOURCES + [f"{ident}_model.c", f"{ident}_fwd.c", f"{ident}_jac.c", "model.c"]
     files["CMakeLists.txt"] = _cmakelists(ident, c_files)
     return files, c_files
 

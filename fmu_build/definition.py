@@ -48,7 +48,10 @@ class ContinuousDefinition:
       are the defaults written into modelDescription.xml;
     - ``state_is_output``: states that are also FMU outputs (for example ``q[1]``);
     - ``checks``: parameter validity conditions;
-    - ``h_int``: default internal step of the Co-Simulation RK4 integrator (an FMU parameter).
+    - ``h_int``: default internal step of the Co-Simulation RK4 integrator (an FMU parameter);
+    - ``jacobian``: optional exact ``d(xdot; y) / d(x; u)``, (nx + ny) x (nx + nu), cheaper to
+      evaluate than CasADi's automatic one (which is used when it is None); the FMU computes it
+      once per state and answers fmi2GetDirectionalDerivative from it.
     """
 
     name: str
@@ -66,6 +69,7 @@ class ContinuousDefinition:
     state_is_output: list[bool] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
     h_int: float = 1e-4
+    jacobian: ca.SX | None = None
 
     def __post_init__(self) -> None:
         sizes = {
@@ -79,6 +83,10 @@ class ContinuousDefinition:
         for what, (have, want) in sizes.items():
             if have != want:
                 raise ValueError(f"{self.name}: {what} has {have} entries, expected {want}")
+        if self.jacobian is not None and self.jacobian.shape != (
+                self.x.numel() + self.y.numel(), self.x.numel() + self.u.numel()):
+            raise ValueError(f"{self.name}: jacobian is {self.jacobian.shape}, expected "
+                             f"{(self.x.numel() + self.y.numel(), self.x.numel() + self.u.numel())}")
         if not self.state_is_output:
             self.state_is_output = [False] * len(self.states)
         if len(self.state_is_output) != len(self.states):

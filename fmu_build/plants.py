@@ -17,7 +17,7 @@ import numpy as np
 
 from .definition import Check, ContinuousDefinition, Var
 from .model import kinematics as kin
-from .model import pendulum, system
+from .model import dynamics_derivatives, pendulum, system
 from .model.parameters import ParameterSet, load_parameter_set, parameter_layout, symbolic, validity_conditions
 
 RAD, RAD_S, NM = "rad", "rad/s", "N.m"
@@ -105,10 +105,14 @@ def rigid_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     q0, qd0, x0_meta = _initial_joint_state(pset)
     states = _vars("q", range(1, 10), RAD, "angle of joint") + _vars("qd", range(1, 10), RAD_S, "velocity of joint")
     inputs = _vars("tau", range(1, 8), NM, "torque of joint", np.zeros(7)) + F_EXT
-    return _finish("SphericalPendulumRobot",
+    defn = _finish("SphericalPendulumRobot",
                    "KUKA LWR IV+ with spherical inverted pendulum, rigid joints (thesis eq. 2.43)",
                    x, u, p, P, meta, xdot, y, ca.vertcat(q0, qd0), (ca.vertcat(q0, qd0), x0_meta),
                    states, inputs, TOOL_POSITION, _not_elastic, H_INT_RIGID)
+    z = ca.vertcat(x, u)
+    J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:], system.input_map(tau), F, P, z)
+    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
+    return defn
 
 
 def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
@@ -151,6 +155,10 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
                    "and optional joint torque controller (4.27)",
                    x, u, p, P, meta, xdot, y, x0, (ca.vertcat(q0, qd0, K_tau, D_tau), x0_meta + loop_meta),
                    states, inputs, TOOL_POSITION, lambda name: True, H_INT_ELASTIC)
+    z = ca.vertcat(x, u)
+    J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:18], system.input_map(system.spring_torque(x, P)),
+                                                       u[7:], P, z)
+    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
     defn.checks += ([Check(K_tau[j] + 1e-300, f"K_tau[{j + 1}] must not be negative") for j in range(7)]
                     + [Check(D_tau[j] + 1e-300, f"D_tau[{j + 1}] must not be negative") for j in range(7)])
     return defn

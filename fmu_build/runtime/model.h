@@ -46,6 +46,10 @@ typedef struct {
     long long data_row;
     const char* data_file;
     unsigned long data_crc32; /* zlib CRC-32 of the value bytes: a table changed after the build is rejected */
+    /* RT_CONTINUOUS (optional): jac(x,u,p)->J, the dense column-major (nx+ny) x (nx+nu)
+     * Jacobian d(xdot; y)/d(x; u). When present, directional derivatives are answered from it,
+     * computed once per (t, x, u, p) (see rt_directional). */
+    rt_function jac;
 } rt_model;
 
 extern const rt_model rt_model_info;

@@ -113,6 +113,7 @@ int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     work_max(&m->checks, &sa, &sr, &si, &sw);
     work_max(&m->fwd, &sa, &sr, &si, &sw);
     work_max(&m->update, &sa, &sr, &si, &sw);
+    work_max(&m->jac, &sa, &sr, &si, &sw);
     S->x = zalloc(S, nx, sizeof(double), &f);
     S->u = zalloc(S, nu, sizeof(double), &f);
     S->p = zalloc(S, (size_t)m->np, sizeof(double), &f);
@@ -132,6 +133,11 @@ int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     S->res = zalloc(S, (size_t)sr, sizeof(double*), &f);
     S->iw = zalloc(S, (size_t)si, sizeof(rt_int), &f);
     S->w = zalloc(S, (size_t)sw, sizeof(double), &f);
+    if (m->jac.eval) {
+        S->jac = zalloc(S, (nx + ny) * (nx + nu), sizeof(double), &f);
+        S->jac_key = zalloc(S, 1 + nx + nu + (size_t)m->np, sizeof(double), &f);
+    }
+    S->jac_ok = 0;
     if (f) {
         rt_log(S, RT_ERROR, LOG_ERROR, "out of memory while instantiating %s", m->model_identifier);
         return RT_ERROR;
@@ -144,7 +150,8 @@ void rt_free_arrays(rt_instance* S) {
                      (void**)&S->y, (void**)&S->c, (void**)&S->k1, (void**)&S->k2,
                      (void**)&S->k3, (void**)&S->k4, (void**)&S->xt, (void**)&S->dx,
                      (void**)&S->du, (void**)&S->ddx, (void**)&S->ddy, (void**)&S->arg,
-                     (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data};
+                     (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data,
+                     (void**)&S->jac, (void**)&S->jac_key};
     size_t i;
     for (i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) {
         if (*ptrs[i]) S->dealloc(S, *ptrs[i]);
@@ -507,18 +514,57 @@ int rt_do_step(rt_instance* S, double t0, double H) {
     return status;
 }
 
+/* The Jacobian cache is keyed on a copy of (t, x, u, p) rather than on the invalidation flags,
+ * so that it stays correct whatever path (set, step, FMU state) changed them. */
+static int jac_key_matches(rt_instance* S) {
+    const rt_model* m = S->m;
+    double* k = S->jac_key;
+    int ok = S->jac_ok && k[0] == S->t && !memcmp(k + 1, S->x, (size_t)m->nx * sizeof(double))
+             && !memcmp(k + 1 + m->nx, S->u, (size_t)m->nu * sizeof(double))
+             && !memcmp(k + 1 + m->nx + m->nu, S->p, (size_t)m->np * sizeof(double));
+    if (!ok) {
+        k[0] = S->t;
+        memcpy(k + 1, S->x, (size_t)m->nx * sizeof(double));
+        memcpy(k + 1 + m->nx, S->u, (size_t)m->nu * sizeof(double));
+        memcpy(k + 1 + m->nx + m->nu, S->p, (size_t)m->np * sizeof(double));
+    }
+    return ok;
+}
+
 int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy) {
+    const rt_model* m = S->m;
     const double* in[5];
     double* out[2];
     if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
     in[0] = S->x;
     in[1] = S->u;
     in[2] = S->p;
+    if (m->jac.eval && S->jac) {
+        /* J (dx; du) from the Jacobian of this state, skipping zero seeds: one call per unit
+         * seed (how CVODE-type importers build the Jacobian) costs one column */
+        int nr = m->nx + m->ny, nz = m->nx + m->nu, r, c;
+        if (!jac_key_matches(S)) {
+            S->jac_ok = 0; /* a failed evaluation leaves no valid cache behind */
+            out[0] = S->jac;
+            if (call(S, &m->jac, "jac", 3, in, 1, out) != RT_OK) return RT_ERROR;
+            S->jac_ok = 1;
+        }
+        for (r = 0; r < m->nx; r++) dxdot[r] = 0.0;
+        for (r = 0; r < m->ny; r++) dy[r] = 0.0;
+        for (c = 0; c < nz; c++) {
+            double s = c < m->nx ? dx[c] : du[c - m->nx];
+            const double* col = S->jac + (size_t)c * (size_t)nr;
+            if (s == 0.0) continue;
+            for (r = 0; r < m->nx; r++) dxdot[r] += col[r] * s;
+            for (r = 0; r < m->ny; r++) dy[r] += col[m->nx + r] * s;
+        }
+        return RT_OK;
+    }
     in[3] = dx;
     in[4] = du;
     out[0] = dxdot;
     out[1] = dy;
-    return call(S, &S->m->fwd, "fwd", 5, in, 2, out);
+    return call(S, &m->fwd, "fwd", 5, in, 2, out);
 }
 
 /* ---------------------------------------------------------------- FMU state */

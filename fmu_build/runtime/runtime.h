@@ -70,6 +70,12 @@ struct rt_instance {
     double** res;
     rt_int* iw;
     double* w;
+
+    /* directional derivatives (RT_CONTINUOUS with m->jac): the Jacobian and the (t, x, u, p)
+     * it was computed at; recomputed when any of them differs */
+    double* jac;     /* (nx+ny) * (nx+nu), column-major */
+    double* jac_key; /* 1 + nx + nu + np */
+    int jac_ok;
 };
 
 /* Value reference layout: 0 time, then x, der(x) (continuous only), u, y, p, step. */
