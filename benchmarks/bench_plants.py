@@ -2,9 +2,12 @@
 
 - time to build all plant FMUs from scratch;
 - microseconds per fmi2GetDerivatives / fmi2GetDirectionalDerivative / 1 ms fmi2DoStep of each
-  plant, timed in C (benchmarks/fmu_calls.c, no Python in the loop);
-- pinocchio::aba on the same 9-DOF model, timed in C++ (benchmarks/pinocchio_aba.cpp) in the
-  same run, and the ratio. Also both timed through Python calls, for reference.
+  plant, timed in C (benchmarks/fmu_calls.c, no Python in the loop), and per whole Jacobian
+  d xdot / d(x, u) requested seed by seed (one call per unit seed after each state change, as
+  CVODE-type importers build it);
+- pinocchio::aba and pinocchio::computeABADerivatives on the same 9-DOF model, timed in C++
+  (benchmarks/pinocchio_aba.cpp) in the same run, and the ratios. Also both timed through
+  Python calls, for reference.
 
 Usage: python benchmarks/bench_plants.py [--no-pinocchio-cxx]
 """
@@ -61,7 +64,8 @@ def _time_fmu(exe: Path, fmu: Path) -> dict:
         shutil.rmtree(d, ignore_errors=True)
 
 
-def _pinocchio_cxx(model_bin: Path) -> float | None:
+def _pinocchio_cxx(model_bin: Path) -> tuple[float, float]:
+    """Microseconds per pinocchio::aba and per pinocchio::computeABADerivatives."""
     import cmeel  # noqa: F401  (pin's installation prefix)
     prefix = Path(sys.modules["cmeel"].__file__).parent.parent / "cmeel.prefix"
     import casadi
@@ -76,7 +80,7 @@ def _pinocchio_cxx(model_bin: Path) -> float | None:
                         f"-L{prefix / 'lib'}", "-lpinocchio_default", "-lboost_serialization",
                         f"-Wl,-rpath,{prefix / 'lib'}"], check=True)
     out = subprocess.run([str(exe), str(model_bin)], capture_output=True, text=True, check=True).stdout
-    return float(out.split()[0])
+    return float(out.split()[0]), float(out.split()[1])
 
 
 def _python_level(fmu: Path, model) -> dict:
@@ -129,12 +133,18 @@ def main() -> None:
     result = {"build_all_plants_s": round(t_build, 1), "plants": per_plant}
     rigid = per_plant["SphericalPendulumRobot"]
     if "--no-pinocchio-cxx" not in sys.argv:
-        t_aba = _pinocchio_cxx(model_bin)
+        t_aba, t_aba_der = _pinocchio_cxx(model_bin)
         result["pinocchio_aba_cxx_us"] = round(t_aba, 4)
+        result["pinocchio_aba_derivatives_cxx_us"] = round(t_aba_der, 4)
         result["ratio_derivatives_vs_aba"] = round(rigid["derivatives_us"] / t_aba, 3)
+        result["ratio_jacobian_vs_aba_derivatives"] = round(rigid["jacobian_seed_by_seed_us"] / t_aba_der, 3)
+        result["pinocchio_aba_derivatives_over_aba"] = round(t_aba_der / t_aba, 3)
+    # one directional derivative right after a state change (so it includes the Jacobian)
     result["directional_over_derivatives"] = round(rigid["directional_derivative_us"] / rigid["derivatives_us"], 3)
+    result["jacobian_seed_by_seed_over_derivatives"] = round(
+        rigid["jacobian_seed_by_seed_us"] / rigid["derivatives_us"], 3)
     result["python_level"] = _python_level(fmus["SphericalPendulumRobot"], model)
-    result["goals"] = {"ratio_derivatives_vs_aba": "<= 1.0", "directional_over_derivatives": "< 3",
+    result["goals"] = {"ratio_derivatives_vs_aba": "<= 1.0", "jacobian_seed_by_seed_over_derivatives": "<= 6",
                        "build_all_plants_s": "< 120"}
     print(json.dumps(result, indent=2))
 

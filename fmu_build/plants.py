@@ -3,6 +3,9 @@
 - ``SphericalPendulumRobot``: rigid 9-DOF system (2.43), 18 states;
 - ``SphericalPendulumRobotElastic``: elastic joints (4.26), 32 states, ``tau`` = motor torque, or the
   desired joint torque when the optional joint torque controller (4.27) is on;
+- ``SphericalPendulumRobotQuasiStatic``: the quasi-static (slow) model (4.28) of the elastic plant
+  under the joint torque controller, the singular-perturbation limit K -> infinity: rigid form,
+  mass matrix D_s + diag(B~, 0, 0), 18 states, not stiff;
 - ``SphericalPendulumCartesian``: pendulum with Cartesian acceleration input (2.25), 10 states.
 
 Every physical parameter is an FMU parameter (names of :func:`parameter_layout`); initial
@@ -17,7 +20,7 @@ import numpy as np
 
 from .definition import Check, ContinuousDefinition, Var
 from .model import kinematics as kin
-from .model import dynamics_derivatives, pendulum, system
+from .model import dynamics_derivatives, pendulum, singular_perturbation, system
 from .model.parameters import ParameterSet, load_parameter_set, parameter_layout, symbolic, validity_conditions
 
 RAD, RAD_S, NM = "rad", "rad/s", "N.m"
@@ -164,6 +167,47 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     return defn
 
 
+def _no_stiffness(name: str) -> bool:
+    return not name.startswith("K[")
+
+
+def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
+    """The quasi-static model (4.28) of the elastic plant (derivation in
+    :mod:`fmu_build.model.singular_perturbation`): ``tau`` is the desired joint torque tau_d of
+    the joint torque controller (4.27) (the motor torque when ``K_tau = 0``), the links feel
+    the rotor inertia B~ = B / (1 + K_tau); parameters as the elastic plant without K and D_tau.
+    """
+    pset = pset or load_parameter_set()
+    p, P, meta = _physical_parameters(pset)
+    x = ca.SX.sym("x", 18)
+    u = ca.SX.sym("u", 9)
+    tau, F = u[:7], u[7:]
+    K_tau = ca.SX.sym("K_tau", 7)
+    K_tau_list = ca.vertsplit(K_tau)
+    xdot = singular_perturbation.quasi_static_state_derivative(x, tau, F, P, K_tau_list)
+    y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
+    q0, qd0, x0_meta = _initial_joint_state(pset)
+    loop_meta = [Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
+                     "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0)
+                 for j in range(1, 8)]
+    states = _vars("q", range(1, 10), RAD, "angle of joint") + _vars("qd", range(1, 10), RAD_S, "velocity of joint")
+    inputs = _vars("tau", range(1, 8), NM, "desired joint torque tau_d of the joint torque controller 4.27 "
+                   "(the motor torque times gear ratio when K_tau = 0) of joint", np.zeros(7)) + F_EXT
+    defn = _finish("SphericalPendulumRobotQuasiStatic",
+                   "KUKA LWR IV+ with spherical inverted pendulum, quasi-static model of the elastic joints "
+                   "under the joint torque controller (singular perturbation, thesis eqs. 4.26-4.28): "
+                   "rigid-body form with the mass matrix D_s + diag(B / (1 + K_tau), 0, 0)",
+                   x, u, p, P, meta, xdot, y, ca.vertcat(q0, qd0), (ca.vertcat(q0, qd0, K_tau), x0_meta + loop_meta),
+                   states, inputs, TOOL_POSITION, _no_stiffness, H_INT_RIGID)
+    z = ca.vertcat(x, u)
+    J_qdd = dynamics_derivatives.acceleration_jacobian(
+        x[:9], x[9:], system.input_map(tau), F, P, z,
+        rotor_inertia=singular_perturbation.reflected_rotor_inertia(P, K_tau_list))
+    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
+    defn.checks += [Check(K_tau[j] + 1e-300, f"K_tau[{j + 1}] must not be negative") for j in range(7)]
+    return defn
+
+
 def cartesian_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     """The pendulum with Cartesian acceleration input (2.25); starts hanging at r0 = r(q0)."""
     pset = pset or load_parameter_set()
@@ -191,4 +235,5 @@ def cartesian_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
 
 
 PLANTS = {"SphericalPendulumRobot": rigid_plant, "SphericalPendulumRobotElastic": elastic_plant,
+          "SphericalPendulumRobotQuasiStatic": quasi_static_plant,
           "SphericalPendulumCartesian": cartesian_plant}

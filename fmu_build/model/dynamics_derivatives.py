@@ -129,12 +129,19 @@ def _tangents(actual: list, pe) -> ca.SX:
 
 
 def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
-                                 friction: bool = True) -> tuple[ca.SX, ...]:
+                                 friction: bool = True, rotor_inertia=None) -> tuple[ca.SX, ...]:
     """``qdd`` of (2.43) for the generalized torque ``tau9`` (9 entries, the input map (2.40)
     already applied) and its partial derivatives ``(qdd, d/dq, d/dqd, d/dtau9, d/dF_ext)``:
-    9x9, 9x9, 9x9 (= D^-1) and 9x2. Friction (a function of qd) is included."""
+    9x9, 9x9, 9x9 (= D^-1) and 9x2. Friction (a function of qd) is included.
+
+    ``rotor_inertia``: optional constant diagonal (7 entries, joints 1..7) added to the mass
+    matrix, as in the quasi-static model (4.28) (:mod:`.singular_perturbation`); being
+    constant, it changes only the matrix that is inverted, not d ID / d(q, qd)."""
     js = system.joints(q, P)
-    L, Dg = _ldl(dyn.composite_mass_matrix(js))
+    M = dyn.composite_mass_matrix(js)
+    if rotor_inertia is not None:
+        M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
+    L, Dg = _ldl(M)
     pe = system.rod_end_position(q, P)
     F = ca.SX.sym("F", 2)
     fe = (system.external_force(F), pe)
@@ -166,11 +173,11 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
 
 
 def acceleration_jacobian(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params, z: ca.SX,
-                          friction: bool = True) -> ca.SX:
+                          friction: bool = True, rotor_inertia=None) -> ca.SX:
     """d qdd / d z (9 x len(z)) of (2.43) for any z the arguments depend on (for example the
     plant's [x; u]): the chain rule over the partials of :func:`forward_dynamics_derivatives`,
     where ``d tau9 / d z`` and the selections ``d q / d z`` ... are cheap CasADi Jacobians."""
-    _, Aq, Aqd, Minv, AF = forward_dynamics_derivatives(q, qd, tau9, F_ext, P, friction)
+    _, Aq, Aqd, Minv, AF = forward_dynamics_derivatives(q, qd, tau9, F_ext, P, friction, rotor_inertia)
     tau9 = ca.vertcat(*[tau9[i] for i in range(N_Q)])
     F = ca.vertcat(F_ext[0], F_ext[1])
     return (Aq @ ca.jacobian(q, z) + Aqd @ ca.jacobian(qd, z) + Minv @ ca.jacobian(tau9, z)
