@@ -166,6 +166,10 @@ def _cmakelists(ident: str, c_files: list[str]) -> str:
     return f"""# Rebuilds binaries/<platform>/{ident} from these sources (FMI 2.0 shared library).
 cmake_minimum_required(VERSION 3.10)
 project({ident} C)
+# optimized like the shipped binary unless the user asks for another build type
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
 add_library({ident} SHARED {" ".join(c_files)})
 set_target_properties({ident} PROPERTIES PREFIX "" C_VISIBILITY_PRESET hidden)
 if(NOT WIN32)

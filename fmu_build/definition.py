@@ -8,19 +8,30 @@ Nothing FMI-specific lives here; :mod:`fmu_build.fmu` turns a definition into C 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
 
+# The smallest positive double: ``min=POSITIVE`` is the inclusive FMI form of "> 0", exactly.
+POSITIVE = math.ulp(0.0)
+
 
 @dataclass(frozen=True)
 class Var:
-    """One scalar FMU variable."""
+    """One scalar FMU variable.
+
+    ``min`` / ``max``: inclusive bounds (FMI semantics) of a parameter, written to
+    modelDescription.xml; :func:`bound_checks` turns them into the FMU's runtime checks, so the
+    declared range and the check cannot disagree.
+    """
 
     name: str
     unit: str = ""
     description: str = ""
     start: float | None = None
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -35,6 +46,52 @@ class Check:
     message: str
 
 
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
+
+
+def bound_message(v: Var) -> str:
+    """What the FMU logs when a parameter is outside [min, max]; the logged value is the signed
+    distance to the violated bound (the parameter itself for the bounds 0 and POSITIVE)."""
+    if v.min is not None and v.max is not None:
+        return f"{v.name} must be between {_num(v.min)} and {_num(v.max)}"
+    if v.min == POSITIVE:
+        return f"{v.name} must be positive"
+    if v.min == 0.0:
+        return f"{v.name} must not be negative"
+    return f"{v.name} must be >= {_num(v.min)}" if v.min is not None else f"{v.name} must be <= {_num(v.max)}"
+
+
+def bound_checks(p: ca.SX, parameters: list[Var]) -> list[Check]:
+    """The checks ``min <= p_i <= max`` of every bounded parameter, exact at the bound: the
+    condition ``(p - min) + (p >= min) > 0`` holds exactly when p >= min (and ``p > 0`` is
+    ``p >= POSITIVE``), without tolerances such as ``p + 1e-300``."""
+    out = []
+    for i, v in enumerate(parameters):
+        s = p[i]
+        if v.min == POSITIVE:
+            out.append(Check(s, bound_message(v)))
+        elif v.min is not None:
+            out.append(Check((s - v.min) + (s >= v.min), bound_message(v)))
+        if v.max is not None:
+            out.append(Check((v.max - s) + (s <= v.max), bound_message(v)))
+    return out
+
+
+def _with_bound_checks(p: ca.SX, parameters: list[Var], checks: list[Check]) -> list[Check]:
+    have = {c.message for c in checks}
+    return [c for c in bound_checks(p, parameters) if c.message not in have] + list(checks)
+
+
+def _check_bounds(name: str, parameters: list[Var]) -> None:
+    for v in parameters:
+        lo = -math.inf if v.min is None else v.min
+        hi = math.inf if v.max is None else v.max
+        if lo > hi or (v.start is not None and not lo <= v.start <= hi):
+            raise ValueError(f"{name}: parameter {v.name} has start {v.start!r} outside [min, max] = "
+                             f"[{v.min!r}, {v.max!r}]")
+
+
 @dataclass
 class ContinuousDefinition:
     """A continuous-time model: the plant FMUs (Model Exchange + Co-Simulation).
@@ -47,7 +104,7 @@ class ContinuousDefinition:
       entry of ``x`` / ``u`` / ``y`` / ``p`` in the same order; parameter ``start`` values
       are the defaults written into modelDescription.xml;
     - ``state_is_output``: states that are also FMU outputs (for example ``q[1]``);
-    - ``checks``: parameter validity conditions;
+    - ``checks``: parameter validity conditions (the bounds of ``parameters`` are added);
     - ``h_int``: default internal step of the Co-Simulation RK4 integrator (an FMU parameter);
     - ``jacobian``: optional exact ``d(xdot; y) / d(x; u)``, (nx + ny) x (nx + nu), cheaper to
       evaluate than CasADi's automatic one (which is used when it is None); the FMU computes it
@@ -95,6 +152,8 @@ class ContinuousDefinition:
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"{self.name}: duplicate variable names {dupes}")
+        _check_bounds(self.name, self.parameters)
+        self.checks = _with_bound_checks(self.p, self.parameters, self.checks)
 
 
 @dataclass
@@ -153,3 +212,5 @@ class DiscreteDefinition:
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"{self.name}: duplicate variable names {dupes}")
+        _check_bounds(self.name, self.parameters)
+        self.checks = _with_bound_checks(self.p, self.parameters, self.checks)

@@ -92,7 +92,7 @@ def continuous_model_description(
     for i, v in enumerate(defn.parameters):
         sv.append(_scalar(v.name, L.p[i], v.description,
                           ' causality="parameter" variability="fixed" initial="exact"',
-                          f'{_unit_attr(v.unit)} start="{float(v.start)!r}"'))
+                          f'{_unit_attr(v.unit)}{_bounds_attr(v)} start="{float(v.start)!r}"'))
         units.append(v.unit)
     sv.append(_scalar("h_int", L.step, "Internal fixed step of the Co-Simulation RK4 integrator",
                       ' causality="parameter" variability="fixed" initial="exact"',
@@ -155,14 +155,15 @@ def discrete_model_description(
     groups = [
         (defn.states, L.x, ' causality="local" variability="discrete" initial="calculated"', None),
         (defn.inputs, L.u, ' causality="input" variability="continuous"', "input"),
-        (defn.outputs, L.y, ' causality="output" variability="continuous" initial="calculated"',
+        # sampled: the outputs change only at the sample instants (held in between)
+        (defn.outputs, L.y, ' causality="output" variability="discrete" initial="calculated"',
          None),
         (defn.parameters, L.p, ' causality="parameter" variability="fixed" initial="exact"',
          "param"),
     ]
     for vars_, vr, attrs, start in groups:
         for v, r in zip(vars_, vr):
-            real = _unit_attr(v.unit)
+            real = _unit_attr(v.unit) + _bounds_attr(v)
             if start:
                 real += f' start="{float(v.start if v.start is not None else 0.0)!r}"'
             sv.append(_scalar(v.name, r, v.description, attrs, real))
@@ -219,6 +220,12 @@ def _scalar(name: str, vr: int, desc: str, attrs: str, real: str) -> str:
         f"    <ScalarVariable name={quoteattr(name)} valueReference=\"{vr}\"{d}{attrs}>\n"
         f"      <Real{real}/>\n    </ScalarVariable>"
     )
+
+
+def _bounds_attr(v) -> str:
+    """min/max of a parameter; the FMU checks the same bounds (definition.bound_checks)."""
+    out = f' min="{float(v.min)!r}"' if v.min is not None else ""
+    return out + (f' max="{float(v.max)!r}"' if v.max is not None else "")
 
 
 def _unit_attr(unit: str) -> str:

@@ -15,10 +15,12 @@ A definition keeps only the parameters its equations use.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 
-from .definition import Check, ContinuousDefinition, Var
+from .definition import POSITIVE, Check, ContinuousDefinition, Var
 from .model import kinematics as kin
 from .model import dynamics_derivatives, pendulum, singular_perturbation, system
 from .model.parameters import ParameterSet, load_parameter_set, parameter_layout, symbolic, validity_conditions
@@ -42,17 +44,36 @@ F_EXT = [Var("F_ext[1]", "N", "disturbance force at the rod end along x0 (2.18)"
 TOOL_POSITION = [Var(f"r[{k}]", "m", f"tool attachment point, {'xyz'[k-1]} in frame 0") for k in range(1, 4)]
 
 
+# Joints 8 and 9 are the pendulum's two angles (Table 2.1): joint 8 turns about the tool axis
+# z_t, joint 9 about the axis z_8 of frame 8; both 0 is the rod upright (2.23).
+PENDULUM_JOINT = {8: "pendulum angle 1, about the tool axis z_t", 9: "pendulum angle 2, about the axis z_8"}
+
+
+def _joint_vars(prefix, idx, unit, what, start=None):
+    """``_vars`` for joint quantities; joints 8 and 9 are named as the pendulum angles."""
+    return [replace(v, description=f"{v.description} ({PENDULUM_JOINT[i]})") if i in PENDULUM_JOINT else v
+            for v, i in zip(_vars(prefix, idx, unit, what, start), idx)]
+
+
 def _initial_joint_state(pset: ParameterSet):
     """Symbols and metadata of the parameters q0[1..9], qd0[1..9] (the initial state)."""
     q0, qd0 = ca.SX.sym("q0", 9), ca.SX.sym("qd0", 9)
-    meta = (_vars("q0", range(1, 10), RAD, "initial angle of joint", pset.q0)
-            + _vars("qd0", range(1, 10), RAD_S, "initial velocity of joint", pset.qd0))
+    meta = (_joint_vars("q0", range(1, 10), RAD, "initial angle of joint", pset.q0)
+            + _joint_vars("qd0", range(1, 10), RAD_S, "initial velocity of joint", pset.qd0))
     return q0, qd0, meta
+
+
+# Simple ranges of the physical parameters (the rest of validity_conditions, e.g. positive
+# definite inertia tensors, stays a check): written as min in modelDescription.xml and checked
+# from there (fmu_build.definition.bound_checks).
+PARAMETER_MIN = {"g": POSITIVE, "d": POSITIVE, "m": POSITIVE, "K": POSITIVE, "B": POSITIVE,
+                 "fv": 0.0, "fc": 0.0, "fc_eps": POSITIVE}
 
 
 def _physical_parameters(pset: ParameterSet):
     p, P = symbolic()
-    meta = [Var(n, u, d, float(v)) for (n, u, d), v in zip(parameter_layout(), pset.flat())]
+    meta = [Var(n, u, d, float(v), min=PARAMETER_MIN.get(n.split("[")[0]))
+            for (n, u, d), v in zip(parameter_layout(), pset.flat())]
     return p, P, meta
 
 
@@ -78,8 +99,10 @@ def _finish(name, description, x, u, p, P, meta, xdot, y, x0, extra_params, stat
     checks = []
     for expr, msg in validity_conditions(P):
         e = ca.SX(expr)
-        dep = np.array(ca.which_depends(e, p, 1, False), dtype=bool)
-        if dep.any() and all(keep_name(meta[i].name) for i in np.flatnonzero(dep)):
+        dep = np.flatnonzero(np.array(ca.which_depends(e, p, 1, False), dtype=bool))
+        if len(dep) == 1 and meta[dep[0]].min is not None:
+            continue  # a simple range: checked from the Var's min (ContinuousDefinition)
+        if len(dep) and all(keep_name(meta[i].name) for i in dep):
             checks.append(Check(e, msg))
     return ContinuousDefinition(
         name=name, description=description, x=x, u=u, p=ca.vertcat(p_keep, x0_syms),
@@ -106,7 +129,7 @@ def rigid_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     xdot = system.state_derivative(x, tau, F, P)
     y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
     q0, qd0, x0_meta = _initial_joint_state(pset)
-    states = _vars("q", range(1, 10), RAD, "angle of joint") + _vars("qd", range(1, 10), RAD_S, "velocity of joint")
+    states = _joint_vars("q", range(1, 10), RAD, "angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "velocity of joint")
     inputs = _vars("tau", range(1, 8), NM, "torque of joint", np.zeros(7)) + F_EXT
     defn = _finish("SphericalPendulumRobot",
                    "KUKA LWR IV+ with spherical inverted pendulum, rigid joints (thesis eq. 2.43)",
@@ -145,10 +168,10 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     q0, qd0, x0_meta = _initial_joint_state(pset)
     x0 = ca.vertcat(q0, qd0, system.elastic_rest_motor_angles(q0, P), qd0[:7])
     loop_meta = ([Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j} "
-                      "(0 with D_tau = 0: tau is the motor torque)", 0.0) for j in range(1, 8)]
+                      "(0 with D_tau = 0: tau is the motor torque)", 0.0, min=0.0) for j in range(1, 8)]
                  + [Var(f"D_tau[{j}]", "N.m.s/rad", f"joint torque controller (4.27): damping epsilon D_tau of "
-                        f"joint {j} on thetad - qd", 0.0) for j in range(1, 8)])
-    states = (_vars("q", range(1, 10), RAD, "link angle of joint") + _vars("qd", range(1, 10), RAD_S, "link velocity of joint")
+                        f"joint {j} on thetad - qd", 0.0, min=0.0) for j in range(1, 8)])
+    states = (_joint_vars("q", range(1, 10), RAD, "link angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "link velocity of joint")
               + _vars("theta", range(1, 8), RAD, "motor angle (over gear ratio) of joint")
               + _vars("thetad", range(1, 8), RAD_S, "motor velocity (over gear ratio) of joint"))
     inputs = (_vars("tau", range(1, 8), NM, "motor torque times gear ratio (K_tau = D_tau = 0) or desired joint "
@@ -162,8 +185,6 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:18], system.input_map(system.spring_torque(x, P)),
                                                        u[7:], P, z)
     defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
-    defn.checks += ([Check(K_tau[j] + 1e-300, f"K_tau[{j + 1}] must not be negative") for j in range(7)]
-                    + [Check(D_tau[j] + 1e-300, f"D_tau[{j + 1}] must not be negative") for j in range(7)])
     return defn
 
 
@@ -188,9 +209,9 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition
     y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
     q0, qd0, x0_meta = _initial_joint_state(pset)
     loop_meta = [Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
-                     "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0)
+                     "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0, min=0.0)
                  for j in range(1, 8)]
-    states = _vars("q", range(1, 10), RAD, "angle of joint") + _vars("qd", range(1, 10), RAD_S, "velocity of joint")
+    states = _joint_vars("q", range(1, 10), RAD, "angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "velocity of joint")
     inputs = _vars("tau", range(1, 8), NM, "desired joint torque tau_d of the joint torque controller 4.27 "
                    "(the motor torque times gear ratio when K_tau = 0) of joint", np.zeros(7)) + F_EXT
     defn = _finish("SphericalPendulumRobotQuasiStatic",
@@ -204,7 +225,6 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition
         x[:9], x[9:], system.input_map(tau), F, P, z,
         rotor_inertia=singular_perturbation.reflected_rotor_inertia(P, K_tau_list))
     defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
-    defn.checks += [Check(K_tau[j] + 1e-300, f"K_tau[{j + 1}] must not be negative") for j in range(7)]
     return defn
 
 
@@ -217,14 +237,11 @@ def cartesian_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     xdot = pendulum.state_derivative(x, u[:3], u[3:], P)
     r0_default = np.array(ca.evalf(kin.robot_frames(pset.q0[:7], pset.params.d)[-1][:3, 3])).ravel()
     init = ca.SX.sym("init", 10)
-    x0_meta = ([Var("q0[8]", RAD, "initial angle of joint 8", float(pset.q0[7])),
-                Var("q0[9]", RAD, "initial angle of joint 9", float(pset.q0[8])),
-                Var("qd0[8]", RAD_S, "initial velocity of joint 8", float(pset.qd0[7])),
-                Var("qd0[9]", RAD_S, "initial velocity of joint 9", float(pset.qd0[8]))]
+    x0_meta = (_joint_vars("q0", (8, 9), RAD, "initial angle of joint", pset.q0[7:])
+               + _joint_vars("qd0", (8, 9), RAD_S, "initial velocity of joint", pset.qd0[7:])
                + [Var(f"r0[{k}]", "m", f"initial tool position {'xyz'[k-1]} (default: r at (3.22))", float(r0_default[k-1])) for k in range(1, 4)]
                + [Var(f"rd0[{k}]", "m/s", f"initial tool velocity {'xyz'[k-1]}", 0.0) for k in range(1, 4)])
-    states = ([Var("q[8]", RAD, "angle of joint 8"), Var("q[9]", RAD, "angle of joint 9"),
-               Var("qd[8]", RAD_S, "velocity of joint 8"), Var("qd[9]", RAD_S, "velocity of joint 9")]
+    states = (_joint_vars("q", (8, 9), RAD, "angle of joint") + _joint_vars("qd", (8, 9), RAD_S, "velocity of joint")
               + TOOL_POSITION
               + [Var(f"rd[{k}]", "m/s", f"tool velocity, {'xyz'[k-1]} in frame 0") for k in range(1, 4)])
     inputs = [Var(f"rdd[{k}]", "m/s2", f"tool acceleration, {'xyz'[k-1]} in frame 0 (2.2)", 0.0) for k in range(1, 4)] + F_EXT

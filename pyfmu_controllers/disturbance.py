@@ -16,7 +16,7 @@ import numpy as np
 from fmu_build.definition import Check
 
 from . import weights as W
-from .laws import DiscreteLaw, Signals, nonnegative
+from .laws import DiscreteLaw, Signals, nonnegative, with_bounds
 
 N_PULSES = 4
 
@@ -36,11 +36,12 @@ def disturbance_law(pulses=W.DISTURBANCE_PULSES_SIMULATION, n_pulses: int = N_PU
     y = ca.vertcat(ca.sum1(on * Fx), ca.sum1(on * Fy))
     ys = Signals("output")
     ys.vector("F_ext", 2, "N", "disturbance force on the rod end (2.18), component")
+    bounds = [nonnegative(dur[i], f"duration[{i + 1}]") for i in range(n_pulses)]
     return DiscreteLaw(
         name="Disturbance", description="rectangular force pulses on F_ext (thesis 5.3)", Ts=Ts,
         t=t, xd=ca.SX(0, 1), u=ca.SX(0, 1), p=p.sym, w=ca.SX(0, 1), y=y, xd_next=ca.SX(0, 1),
-        xd0=ca.SX(0, 1), states=[], inputs=[], outputs=ys.vars, parameters=p.vars,
-        checks=[Check(*nonnegative(dur[i], f"duration[{i + 1}]")) for i in range(n_pulses)], sources=p.sources)
+        xd0=ca.SX(0, 1), states=[], inputs=[], outputs=ys.vars, parameters=with_bounds(p.vars, bounds),
+        checks=[Check(*b) for b in bounds], sources=p.sources)
 
 
 def reference_force(t: float, prm: dict, Ts: float = W.TS) -> np.ndarray:

@@ -28,6 +28,41 @@ from .tvlqr import design_tvlqr
 from .tvlqr_law import N_TABLE, tvlqr_law
 
 
+# Units and self-contained descriptions of CascadeStabilizer signals that cascade_law.py
+# declares without unit because their entries differ: dz = [r - r_d; d_eps] (4.20) mixes a
+# position error (m) with the vector part of the orientation-error quaternion (dimensionless),
+# dzd = J qd - zd_d a velocity (m/s) with an angular velocity (rad/s); the outer LQR gains map
+# [q, qd, r - r0, rd, integral of r - r0] (rad, rad/s, m, m/s, m.s) to an acceleration (m/s2).
+# Kept here, as metadata next to the FMU definitions, until they can move into the law's Signals.
+_AXES = "xyz"
+SIGNAL_METADATA = {
+    "CascadeStabilizer": {
+        **{f"e_z[{k}]": ("m", f"Cartesian position error r - r_d of the tool attachment point, "
+                              f"{_AXES[k - 1]} in frame 0 [dz of 4.20, 5.6]") for k in (1, 2, 3)},
+        **{f"e_z[{k}]": ("1", f"orientation error: vector part of the quaternion of R R_d^T, "
+                              f"{_AXES[k - 4]} [d_eps of 4.20, 5.6]") for k in (4, 5, 6)},
+        **{f"e_zd[{k}]": ("m/s", f"Cartesian velocity error of the tool attachment point, "
+                                 f"{_AXES[k - 1]} in frame 0 [dzd of 5.7]") for k in (1, 2, 3)},
+        **{f"e_zd[{k}]": ("rad/s", f"angular velocity error of the tool, {_AXES[k - 4]} in frame 0 "
+                                   f"[dzd of 5.7]") for k in (4, 5, 6)},
+        **{f"k_{a}[{k}]": (unit, f"outer LQR gain from {what} to the desired tool acceleration "
+                                 f"{acc} [4.16{eq}]")
+           for a, acc, eq, angle, axis in (("q9", "rdd_x", "a", "pendulum angle 2 (q[9])", "x"),
+                                           ("q8", "rdd_y", "b", "pendulum angle 1 (q[8])", "y"))
+           for k, (unit, what) in enumerate((("m/s2.rad", angle), ("m/s.rad", f"the rate of {angle}"),
+                                             ("1/s2", f"the tool position error r_{axis} - r0_{axis}"),
+                                             ("1/s", f"the tool velocity rd_{axis}"),
+                                             ("1/s3", f"the integral of r_{axis} - r0_{axis}")), start=1)},
+    },
+}
+
+
+def _with_metadata(name: str, variables: list[Var]) -> list[Var]:
+    table = SIGNAL_METADATA.get(name, {})
+    return [replace(v, unit=table[v.name][0], description=table[v.name][1]) if v.name in table else v
+            for v in variables]
+
+
 def law_definition(law: DiscreteLaw, table: np.ndarray | None = None, name: str | None = None,
                    description: str | None = None, input_starts: dict[str, float] | None = None) -> DiscreteDefinition:
     """The FMU definition of a law; ``table`` holds one row of ``law.w`` per sample;
@@ -40,7 +75,8 @@ def law_definition(law: DiscreteLaw, table: np.ndarray | None = None, name: str 
     return DiscreteDefinition(
         name=name or law.name, description=description or law.description,
         xd=law.xd, u=law.u, p=law.p, t=law.t, y=law.y, xd_next=law.xd_next, xd0=law.xd0,
-        states=law.states, inputs=inputs, outputs=law.outputs, parameters=law.parameters,
+        states=law.states, inputs=inputs, outputs=_with_metadata(name or law.name, law.outputs),
+        parameters=_with_metadata(name or law.name, law.parameters),
         checks=law.checks, sample_time=law.Ts,
         data=law.w if has_table else None, data_values=table if has_table else None,
         data_row=law.w.numel() if has_table else 0)

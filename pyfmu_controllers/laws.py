@@ -20,12 +20,12 @@ same equations (written independently of the CasADi code) that the tests compare
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 
-from fmu_build.definition import Check, Var
+from fmu_build.definition import POSITIVE, Check, Var, bound_checks, bound_message
 from fmu_build.model.parameters import ParameterSet, parameter_layout, symbolic, validity_conditions
 
 
@@ -210,9 +210,11 @@ def prune_parameters(p: Signals, exprs: list[ca.SX], P=None, checks=()) -> tuple
     """Drop the model parameters that none of ``exprs`` depends on (controller parameters stay).
 
     Returns the kept symbols, their metadata and the validity checks: ``checks`` (pairs
-    ``(expr, message)``, the condition holds when ``expr > 0``) plus the model's
-    :func:`validity_conditions` of ``P`` that involve only kept parameters.
+    ``(expr, message)``, the condition holds when ``expr > 0``; :class:`Bound` pairs also set
+    the parameter's min/max) plus the model's :func:`validity_conditions` of ``P`` that involve
+    only kept parameters.
     """
+    p.vars = with_bounds(p.vars, checks)
     sym = p.sym
     used = np.zeros(sym.numel(), dtype=bool)
     for e in exprs:
@@ -231,17 +233,42 @@ def prune_parameters(p: Signals, exprs: list[ca.SX], P=None, checks=()) -> tuple
     return (ca.vertcat(*[sym[i] for i in idx]) if idx else ca.SX(0, 1)), [p.vars[i] for i in idx], out
 
 
-def positive(s, name: str):
-    return (s, f"{name} must be positive")
+class Bound(tuple):
+    """A range check ``lo <= s <= hi`` of one parameter, usable as an ``(expr, message)`` pair.
+
+    :func:`prune_parameters` also writes the range into the parameter's :class:`Var` (min/max
+    in modelDescription.xml); expression and message come from the same
+    :func:`fmu_build.definition.bound_checks` the FMU definitions use, so they cannot disagree.
+    """
+
+    def __new__(cls, s, name: str, lo: float | None, hi: float | None):
+        v = Var(name, min=lo, max=hi)
+        exprs = [c.expr for c in bound_checks(ca.vertcat(s), [v])]
+        expr = exprs[0] if len(exprs) == 1 else ca.fmin(exprs[0], exprs[1])
+        self = super().__new__(cls, (expr, bound_message(v)))
+        self.name, self.lo, self.hi = name, lo, hi
+        self.on_symbol = bool(ca.SX(s).is_symbolic())
+        return self
 
 
-def nonnegative(s, name: str):
-    return (s + 1e-300, f"{name} must not be negative")
+def positive(s, name: str) -> Bound:
+    return Bound(s, name, POSITIVE, None)
 
 
-def unit_interval(s, name: str):
+def nonnegative(s, name: str) -> Bound:
+    return Bound(s, name, 0.0, None)
+
+
+def unit_interval(s, name: str) -> Bound:
     """A switch or blend: 0 <= s <= 1."""
-    return (0.25 + 1e-12 - (s - 0.5) ** 2, f"{name} must be between 0 and 1")
+    return Bound(s, name, 0.0, 1.0)
+
+
+def with_bounds(variables: list[Var], checks) -> list[Var]:
+    """``variables`` with the min/max of the :class:`Bound` checks on them."""
+    bounds = {c.name: c for c in checks if isinstance(c, Bound) and c.on_symbol}
+    return [replace(v, min=bounds[v.name].lo, max=bounds[v.name].hi) if v.name in bounds else v
+            for v in variables]
 
 
 def unpack(variables: list[Var], values) -> dict[str, object]:

@@ -24,7 +24,7 @@ from fmu_build.model import kinematics as kin
 from fmu_build.model.parameters import ParameterSet, load_parameter_set
 
 from . import weights as W
-from .laws import DiscreteLaw, Signals, positive, prune_parameters
+from .laws import DiscreteLaw, Signals, nonnegative, positive, prune_parameters
 
 N_Q = 9
 N_R = 7
@@ -75,7 +75,7 @@ def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: 
     ys.scalar("fade", "", "fade weight of u_cart in (4.31)")
     p_sym, p_vars, checks = prune_parameters(p, [y, xd_next], P, [positive(T_f, "T_f"),
                                                                    positive(q_max, "q_switch_max"),
-                                                                   (band + 1e-300, "r_y_band must not be negative")])
+                                                                   nonnegative(band, "r_y_band")])
     return DiscreteLaw(
         name="Supervisor", description="switching and fading between TVLQR and cascade (thesis 4.3)", Ts=Ts,
         t=t, xd=xs.sym, u=u.sym, p=p_sym, w=ca.SX(0, 1), y=y, xd_next=xd_next,
