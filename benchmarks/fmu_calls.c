@@ -50,27 +50,35 @@ int main(int argc, char **argv) {
     fclose(vf);
     for (int i = 0; i < nx + nu; i++) seed[i] = 1.0 / (1 + i);
     fmi2GetContinuousStates(me, x, nx);
-    int N = 100000;
-    double acc = 0, t0 = now_us();
-    for (int k = 0; k < N; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDerivatives(me, dx, nx); acc += dx[nx - 1]; }
-    double t_der = (now_us() - t0) / N;
-    t0 = now_us();
-    for (int k = 0; k < N / 4; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDirectionalDerivative(me, vr_unknown, nx, vr_known, nx + nu, seed, dd); acc += dd[0]; }
-    double t_dir = (now_us() - t0) / (N / 4);
-    /* the whole nx x (nx+nu) Jacobian as CVODE-type importers request it: after each state
-     * change, one call per unit seed (column) */
-    int J = N / 40;
-    double one = 1.0;
-    t0 = now_us();
-    for (int k = 0; k < J; k++) {
-        x[0] += 1e-12;
-        fmi2SetContinuousStates(me, x, nx);
-        for (int j = 0; j < nx + nu; j++) {
-            fmi2GetDirectionalDerivative(me, vr_unknown, nx, &vr_known[j], 1, &one, dd);
-            acc += dd[nx - 1];
+    /* The machine may be shared: every figure is the fastest of R interleaved rounds, so that
+     * derivative and Jacobian timings see the same load. */
+    enum { R = 10 };
+    int N = 10000, ND = N / 4, J = N / 40;
+    double acc = 0, one = 1.0, t_der = 1e300, t_dir = 1e300, t_jac = 1e300, t0;
+    for (int r = 0; r < R; r++) {
+        t0 = now_us();
+        for (int k = 0; k < N; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDerivatives(me, dx, nx); acc += dx[nx - 1]; }
+        double t = (now_us() - t0) / N;
+        if (t < t_der) t_der = t;
+        /* one dense seed right after a state change */
+        t0 = now_us();
+        for (int k = 0; k < ND; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDirectionalDerivative(me, vr_unknown, nx, vr_known, nx + nu, seed, dd); acc += dd[0]; }
+        t = (now_us() - t0) / ND;
+        if (t < t_dir) t_dir = t;
+        /* the whole nx x (nx+nu) Jacobian as CVODE-type importers request it: after each state
+         * change, one call per unit seed (column) */
+        t0 = now_us();
+        for (int k = 0; k < J; k++) {
+            x[0] += 1e-12;
+            fmi2SetContinuousStates(me, x, nx);
+            for (int j = 0; j < nx + nu; j++) {
+                fmi2GetDirectionalDerivative(me, vr_unknown, nx, &vr_known[j], 1, &one, dd);
+                acc += dd[nx - 1];
+            }
         }
+        t = (now_us() - t0) / J;
+        if (t < t_jac) t_jac = t;
     }
-    double t_jac = (now_us() - t0) / J;
     int M = 2000;
     t0 = now_us();
     for (int k = 0; k < M; k++) fmi2DoStep(cs, k * 1e-3, 1e-3, fmi2True);
