@@ -18,6 +18,12 @@ evaluations for the 18 x 27 Jacobian of the rigid plant. Two facts make it much 
    point r by z_i x (r - p_i), a rotation R by [z_i]x R. ``d ID / d q_i`` is then one
    forward-mode derivative of the RNEA with respect to its kinematic inputs along these
    analytic tangents, instead of a derivative through the trigonometry of the chain.
+
+Result for the rigid plant: 29 k operations instead of 90 k for CasADi's automatic Jacobian,
+exact to 2e-13 relative; the FMU's whole Jacobian requested seed by seed costs about 19 one
+fmi2GetDerivatives (1.8 Pinocchio computeABADerivatives) instead of about 145 before
+(``cosim bench plants``). Pinocchio's closed-form recursions (the paper's Algorithm 1) would be
+the next step towards the 6x goal of issue 12.
 """
 
 from __future__ import annotations
