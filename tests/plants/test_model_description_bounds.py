@@ -40,7 +40,8 @@ def _bounded_parameters(md):
     return [v for v in md.modelVariables if v.causality == "parameter" and (v.min is not None or v.max is not None)]
 
 
-@pytest.mark.parametrize("fmu_name", ["SphericalPendulumRobotElastic", "Sensors", "Supervisor"])
+@pytest.mark.parametrize("fmu_name", ["SphericalPendulumRobotElastic", "SphericalPendulumRobotQuasiStatic",
+                                      "Sensors", "Supervisor"])
 def test_every_declared_bound_is_the_runtime_check(fmu_name):
     """At each declared min/max no range check fires (the FMU may still reject the physics,
     e.g. infinite motor rest angles at K = 5e-324); one ulp outside it returns fmi2Error and
