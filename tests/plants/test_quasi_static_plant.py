@@ -71,13 +71,24 @@ def _quasi_static_fmu(plant, pset, K_tau, n_out):
     (10.0, 0.7, 0.5),  # joint torque loop (4.27) with D_tau ~ sqrt(K): error O(1/sqrt(K))
 ])
 def test_error_to_elastic_plant_shrinks_with_the_expected_order_in_K(plants, pset, K_tau, damping_ratio, order):
+    _convergence(plants, pset, K_tau, damping_ratio, order, (1, 4, 16))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("K_tau, damping_ratio, order", [(0.0, 0.0, 1.0), (10.0, 0.7, 0.5)])
+def test_the_order_holds_up_to_256_times_the_stiffness(plants, pset, K_tau, damping_ratio, order):
+    _convergence(plants, pset, K_tau, damping_ratio, order, (1, 4, 16, 64, 256))
+
+
+def _convergence(plants, pset, K_tau, damping_ratio, order, scales):
     n_out = 30
     q_red = _quasi_static_fmu(plants[NAME], pset, K_tau, n_out)
     motion = np.abs(q_red - pset.q0[:, None]).max()
     assert motion > 0.1  # the test motion is not trivial
     errors = [np.abs(_elastic_reference(pset, s, K_tau, damping_ratio, n_out) - q_red).max()
-              for s in (1, 4, 16)]
-    observed = [np.log(errors[i] / errors[i + 1]) / np.log(4) for i in range(2)]
+              for s in scales]
+    observed = [np.log(errors[i] / errors[i + 1]) / np.log(scales[i + 1] / scales[i])
+                for i in range(len(scales) - 1)]
     print(f"K_tau = {K_tau}: motion {motion:.3g} rad, errors {errors}, orders {observed}")
     assert errors[0] < 0.02 * motion  # already close at the nominal stiffness
     assert all(abs(o - order) < 0.15 for o in observed), (errors, observed)
