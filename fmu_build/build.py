@@ -37,7 +37,8 @@ ROOT = Path(__file__).resolve().parent.parent  # the folder holding fmu_build/, 
 PACKAGES = ("fmu_build", "pyfmu_controllers")
 OPT_LEVEL = "-O2"
 
-PLANT_NAMES = ("SphericalPendulumRobot", "SphericalPendulumRobotElastic", "SphericalPendulumCartesian")
+PLANT_NAMES = ("SphericalPendulumRobot", "SphericalPendulumRobotElastic", "SphericalPendulumRobotQuasiStatic",
+               "SphericalPendulumCartesian")
 _TVLQR = ("pyfmu_controllers.tvlqr", "pyfmu_controllers.tvlqr_law", "pyfmu_controllers.weights",
           "pyfmu_controllers.trajectory")
 # definition modules of each FMU (their import closure is hashed; the modules a definition
