@@ -147,8 +147,9 @@ def test_sampled_block_defaults_equal_the_python_laws(block):
 
 
 def test_experiment_plant_has_the_scenarios_torque_loop_and_friction(values):
-    """Examples.ElasticExperimentPlant = the elastic plant with the [fmus.plant] parameters of
-    cosim/scenarios/thesis-experiment-friction.toml; everything else at the defaults."""
+    """Examples.ElasticExperimentPlant = the elastic plant with the plant parameters of the
+    scenario thesis-experiment-friction (as loaded: its system, parameter sets and overlays);
+    everything else at the defaults."""
     from .test_translation import experiment_plant_parameters
 
     v = _get(values, "ElasticExperimentPlant")

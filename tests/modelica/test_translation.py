@@ -53,15 +53,23 @@ CASES = {
 CASES["ElasticExperimentPlant"] = CASES["SphericalPendulumRobotElastic"]
 
 
-def experiment_plant_parameters() -> dict[str, list[float]]:
-    """[fmus.plant] parameters of cosim/scenarios/thesis-experiment-friction.toml, by base name."""
-    import tomllib
-    from pathlib import Path
+def experiment_plant_parameters() -> dict[str, tuple[str, list[float]]]:
+    """The plant parameters the scenario thesis-experiment-friction sets (its own, those of
+    thesis-experiment-gains it extends and the torque-loop parameter set), by base name:
+    ``{"K_tau": ("1..7", [...]), "fc": ("8..9", [...]), ...}``."""
+    from cosim.scenario import load_scenario
 
-    path = Path(__file__).resolve().parents[2] / "cosim" / "scenarios" / "thesis-experiment-friction.toml"
-    with open(path, "rb") as f:
-        prm = tomllib.load(f)["fmus"]["plant"]["parameters"]
-    return {key.split("[")[0]: (key.split("[")[1].rstrip("]"), val) for key, val in prm.items()}
+    prm = load_scenario("thesis-experiment-friction").fmus["plant"].parameters
+    groups: dict[str, dict[int, float]] = {}
+    for key, val in prm.items():
+        base, idx = key.rstrip("]").split("[")
+        groups.setdefault(base, {})[int(idx)] = float(val)
+    out = {}
+    for base, vals in groups.items():
+        lo, hi = min(vals), max(vals)
+        assert sorted(vals) == list(range(lo, hi + 1)), f"{base}: not one index range"
+        out[base] = (f"{lo}..{hi}", [vals[i] for i in range(lo, hi + 1)])
+    return out
 
 
 @pytest.fixture(scope="module")
