@@ -71,6 +71,13 @@ def hidden(folder: Path) -> list[str]:
     return [p.name for p in folder.iterdir() if p.name.startswith(".")]
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT as at a terminal. A test run started in the background
+    of a non-interactive shell inherits SIGINT ignored, and Python keeps an ignored SIGINT, so
+    the Ctrl-C these tests send would otherwise never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_with_one_line_exit_130_and_an_incomplete_folder(scenario, tmp_path):
     """SIGINT while the loop runs (1e7 steps, about 10 s): exit 130, one line on stderr after
     the progress lines, no traceback; the folder holds every recorded sample up to the
@@ -79,7 +86,8 @@ def test_ctrl_c_stops_with_one_line_exit_130_and_an_incomplete_folder(scenario, 
     out = tmp_path / "r"
     exe = str(Path(sys.executable).parent / "cosim")
     p = subprocess.Popen([exe, "run", str(path), "--out", str(out), "--no-plots"],
-                         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                         preexec_fn=_default_sigint)
     first = p.stderr.readline()  # the first progress line: the loop is running
     assert first.startswith("long: ")
     p.send_signal(signal.SIGINT)
@@ -200,7 +208,8 @@ def interrupt(args, *, cwd, wait_for_line: bool):
 
     exe = str(Path(sys.executable).parent / "cosim")
     p = subprocess.Popen([exe, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, cwd=cwd, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                         text=True, cwd=cwd, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                         preexec_fn=_default_sigint)
     first = p.stderr.readline() if wait_for_line else ""
     if not wait_for_line:
         time.sleep(2.0)  # only a trigger: the build below takes a minute
