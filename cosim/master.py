@@ -178,6 +178,26 @@ class _Instance:
         self.comp = self.fmu.component
         self.state = "instantiated"
 
+    def reset(self, t: float) -> None:
+        """fmi2Reset: back to the state after fmi2Instantiate, for the next run (InstancePool)."""
+        self.messages.clear()
+        self.all_log.clear()
+        st = int(self.fmu.dll.fmi2Reset(c_void_p(self.comp)))
+        self.check(st, "fmi2Reset", t)
+        self.state = "instantiated"
+
+    def free_instance(self) -> None:
+        """fmi2FreeInstance, keeping the library loaded (the next run instantiates afresh)."""
+        if self.comp is not None:
+            try:
+                self.fmu.dll.fmi2FreeInstance(c_void_p(self.comp))
+            except Exception:  # noqa: BLE001 - freeing must not hide the real error
+                pass
+            self.comp = None
+        self.messages.clear()
+        self.all_log.clear()
+        self.state = "loaded"
+
     def call(self, fname: str, t: float, *args) -> None:
         st = getattr(self.fmu.dll, fname)(self.comp, *args)  # argtypes set by fmpy
         self.check(int(st), fname, t)
@@ -212,6 +232,43 @@ class _Instance:
             self.fmu.freeLibrary()
         except Exception:  # noqa: BLE001
             pass
+
+
+class InstancePool:
+    """FMU instances kept across runs (``Master.run(pool=...)``, used by ``cosim sweep``).
+
+    Every FMU file is extracted and its library loaded once, every instance is created once;
+    a later run starts it with fmi2Reset instead of extracting, loading and instantiating
+    again. An instance whose run failed is freed (fmi2FreeInstance) and instantiated afresh
+    from the loaded library by the next run, so an error state never leaks into another run.
+    """
+
+    def __init__(self):
+        self._unzip: dict[Path, str] = {}
+        self._insts: dict[tuple[str, Path], _Instance] = {}
+
+    def instance(self, name: str, path: Path, md) -> _Instance:
+        key = (name, path.resolve())
+        inst = self._insts.get(key)
+        if inst is None:
+            from fmpy import extract
+
+            if key[1] not in self._unzip:
+                self._unzip[key[1]] = extract(str(path))
+            inst = self._insts[key] = _Instance(name, path, md, self._unzip[key[1]])
+        return inst
+
+    def discard(self, insts) -> None:
+        for inst in insts:
+            inst.free_instance()
+
+    def close(self) -> None:
+        for inst in self._insts.values():
+            inst.free()
+        self._insts.clear()
+        for d in self._unzip.values():
+            shutil.rmtree(d, ignore_errors=True)
+        self._unzip.clear()
 
 
 # ------------------------------------------------------------------ compiled exchange
@@ -333,13 +390,25 @@ class Master:
         t = self._var(fmu, name).type
         return "Integer" if t == "Enumeration" else t
 
-    def run(self, *, stop_time: float | None = None) -> SimulationResult:
+    def run(self, *, stop_time: float | None = None,
+            pool: InstancePool | None = None) -> SimulationResult:
+        """``pool``: take the FMU instances from it and leave them there (reset at the next
+        run) instead of extracting, instantiating and freeing them in this run."""
         from fmpy import extract
 
         s = self.scenario
         t0, h = s.start_time, s.step_size
         n_steps = s.n_steps if stop_time is None else int(round((stop_time - t0) / h))
         interval = s.record_interval
+        if pool is not None:
+            t_init0 = time.perf_counter()
+            insts = {n: pool.instance(n, self.resolved.fmu_paths[n], self.models[n].md)
+                     for n in self.order}
+            try:
+                return self._run(insts, t0, h, n_steps, interval, t_init0)
+            except BaseException:
+                pool.discard(insts.values())
+                raise
         unzip: dict[Path, str] = {}
         insts: dict[str, _Instance] = {}
         t_init0 = time.perf_counter()
@@ -485,7 +554,10 @@ class Master:
         try:
             # ---- instantiate and initialize
             for inst in insts.values():
-                inst.instantiate(t0)
+                if inst.comp is None:
+                    inst.instantiate(t0)
+                else:  # an InstancePool's instance from an earlier run
+                    inst.reset(t0)
                 inst.call("fmi2SetupExperiment", t0, 0, c_double(0.0), c_double(t0), 1,
                           c_double(stop))
             params = {}

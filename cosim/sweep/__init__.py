@@ -1,0 +1,40 @@
+"""``cosim sweep``: grids and Monte-Carlo designs over component parameters, crossed with
+controller/plant variants, run on Dask distributed (docs/sweeps.md).
+
+    from cosim.sweep import load_spec, sweep
+    summary = sweep("swingup-robustness")          # a shipped sweep, or a spec file
+
+- :mod:`cosim.sweep.spec`: the spec format, its checks, the design's samples;
+- :mod:`cosim.sweep.worker`: one run on a worker, FMUs loaded once per worker and reset;
+- :mod:`cosim.sweep.runner`: the Dask cluster, incremental results, resume, Ctrl-C;
+- :mod:`cosim.sweep.table`: the Parquet table (one row per run);
+- :mod:`cosim.sweep.summary`: success rates with Wilson intervals, percentiles, plots.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .runner import SchedulerError, SweepInterrupted, default_out_dir, run_sweep
+from .spec import SweepError, SweepSpec, load_spec, shipped_specs
+from .summary import markdown, summarize, write_plots, write_summary
+from .table import SweepTable, read_results
+
+__all__ = ["SchedulerError", "SweepError", "SweepInterrupted", "SweepSpec", "SweepTable",
+           "default_out_dir", "load_spec", "markdown", "read_results", "run_sweep",
+           "shipped_specs", "summarize", "sweep", "write_plots", "write_summary"]
+
+
+def sweep(spec_or_path, out_dir: str | Path | None = None, *, plots: bool = True,
+          **kw) -> dict:
+    """Load (check) the spec, run what is missing, write the table, summary.json and plots;
+    returns the summary dict. ``kw``: :func:`run_sweep` options (scheduler, n_workers,
+    resume, overwrite, quiet, client)."""
+    spec = spec_or_path if isinstance(spec_or_path, SweepSpec) else load_spec(spec_or_path)
+    out = run_sweep(spec, out_dir, **kw)
+    table = read_results(out)
+    summary = summarize(table, spec, out / "results.parquet")
+    if plots:
+        summary["plots"] = [str(p) for p in write_plots(out, table, spec)]
+    write_summary(out, summary)
+    return summary

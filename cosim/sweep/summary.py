@@ -1,0 +1,227 @@
+"""The summary of a sweep's table: success per variant (95 % Wilson interval), metric
+percentiles, the largest swept value every run survived, plots and a markdown table."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+Z95 = 1.959963984540054  # standard normal quantile 0.975
+PERCENTILES = (5, 50, 95)
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (Wilson 1927); (0, 1) for n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z / d * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def _scalar(v):
+    """A metric value as one number: lists by their largest finite entry."""
+    if v is None:
+        return math.nan
+    if isinstance(v, (list, tuple)):
+        xs = [x for x in v if x is not None and math.isfinite(x)]
+        return max(xs) if xs else math.nan
+    return float(v)
+
+
+def _survives(values: list, ok: list[bool]) -> float | None:
+    """The largest swept value v such that every run with a value <= v succeeded."""
+    best = None
+    for v in sorted(set(values)):
+        if all(o for x, o in zip(values, ok) if x <= v):
+            best = v
+        else:
+            break
+    return best
+
+
+def summarize(table: pa.Table, spec, results_path: Path) -> dict:
+    rows = table.to_pylist()
+    variants = []
+    plot_cols = [f"param:{p}" for p in spec.plot]
+    scalar_plot = [c for c, a in zip(plot_cols, [a for p in spec.plot for a in spec.axes
+                                                 if a.ref == p]) if len(a.names) == 1]
+    for v in spec.variants:
+        vr = [r for r in rows if r["variant"] == v.name]
+        n = len(vr)
+        k = sum(bool(r["success"]) for r in vr)
+        lo, hi = wilson(k, n)
+        statuses: dict[str, int] = {}
+        for r in vr:
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        pct = {}
+        for m in spec.summary_metrics:
+            xs = np.array([_scalar(r.get(m)) for r in vr if r["status"] == "ok"], float)
+            xs = xs[np.isfinite(xs)]
+            pct[m] = ({f"p{q}": float(np.percentile(xs, q)) for q in PERCENTILES}
+                      if xs.size else None)
+        fails = [r.get("fail_time_s") for r in vr if r.get("fail_time_s") is not None]
+        entry = {"name": v.name, "description": v.description, "runs": n, "successes": k,
+                 "failed": sum(r["status"] != "ok" for r in vr),
+                 "success_rate": k / n if n else None, "success_ci95": [lo, hi],
+                 "statuses": statuses, "percentiles": pct,
+                 "earliest_failure_s": min(fails) if fails else None}
+        if spec.design == "grid" and scalar_plot:
+            entry["survives_up_to"] = {c[6:]: _survives([r[c] for r in vr],
+                                                        [bool(r["success"]) for r in vr])
+                                       for c in scalar_plot}
+        variants.append(entry)
+    return {"name": spec.name, "description": spec.description, "design": spec.design,
+            "seed": spec.seed, "runs": len(rows),
+            "failed": sum(r["status"] != "ok" for r in rows),
+            "successes": sum(bool(r["success"]) for r in rows),
+            "results": str(results_path), "success": spec.success, "variants": variants}
+
+
+def write_summary(out_dir: Path, summary: dict) -> Path:
+    p = out_dir / "summary.json"
+    tmp = p.with_name(".summary.json.tmp")
+    tmp.write_text(json.dumps(summary, indent=1) + "\n")
+    os.replace(tmp, p)
+    return p
+
+
+def write_plots(out_dir: Path, table: pa.Table, spec) -> list[Path]:
+    """success_over_parameters.png (curve or heat map per variant) and
+    metric_distributions.png (box plot of each summary metric per variant)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = table.to_pylist()
+    names = [v.name for v in spec.variants]
+    files = []
+    axes_by = {a.ref: a for a in spec.axes}
+    plot = [p for p in spec.plot if len(axes_by[p].names) == 1]
+    if plot:
+        nv = len(names)
+        fig, axs = plt.subplots(1, nv if len(plot) == 2 else 1, figsize=(
+            4.2 * nv if len(plot) == 2 else 6.4, 4.0), squeeze=False)
+        for vi, vn in enumerate(names):
+            vr = [r for r in rows if r["variant"] == vn]
+            x = np.array([r[f"param:{plot[0]}"] for r in vr], float)
+            ok = np.array([bool(r["success"]) for r in vr], float)
+            if len(plot) == 1:
+                xs, rate, lo, hi = _binned(x, ok, spec.design)
+                ax = axs[0][0]
+                ax.plot(xs, rate, "o-", label=vn)
+                ax.fill_between(xs, lo, hi, alpha=0.15)
+                ax.set_xlabel(plot[0])
+                ax.set_ylabel("success rate")
+                ax.set_ylim(-0.02, 1.02)
+                ax.legend(fontsize=7)
+            else:
+                y = np.array([r[f"param:{plot[1]}"] for r in vr], float)
+                bx, by = _edges(x, spec.design), _edges(y, spec.design)
+                kx = np.clip(np.searchsorted(bx, x, side="right") - 1, 0, len(bx) - 2)
+                ky = np.clip(np.searchsorted(by, y, side="right") - 1, 0, len(by) - 2)
+                num = np.zeros((len(by) - 1, len(bx) - 1))
+                den = np.zeros_like(num)
+                np.add.at(num, (ky, kx), ok)
+                np.add.at(den, (ky, kx), 1)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    rate = num / den
+                ax = axs[0][vi]
+                im = ax.pcolormesh(bx, by, rate, vmin=0, vmax=1, cmap="RdYlGn", shading="flat")
+                ax.set_title(vn, fontsize=8)
+                ax.set_xlabel(plot[0])
+                ax.set_ylabel(plot[1])
+                if vi == nv - 1:
+                    fig.colorbar(im, ax=ax, label="success rate")
+        fig.suptitle(f"{spec.name}: success", fontsize=9)
+        fig.tight_layout()
+        files.append(_save(fig, out_dir / "success_over_parameters.png"))
+        plt.close(fig)
+    ms = spec.summary_metrics
+    if ms:
+        fig, axs = plt.subplots(1, len(ms), figsize=(4.0 * len(ms), 4.0), squeeze=False)
+        for j, m in enumerate(ms):
+            data = []
+            for vn in names:
+                xs = np.array([_scalar(r.get(m)) for r in rows
+                               if r["variant"] == vn and r["status"] == "ok"], float)
+                data.append(xs[np.isfinite(xs)])
+            ax = axs[0][j]
+            ax.boxplot([d if d.size else [np.nan] for d in data])
+            ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right", fontsize=7)
+            ax.set_title(m, fontsize=8)
+            ax.set_yscale("symlog", linthresh=1e-3)
+        fig.tight_layout()
+        files.append(_save(fig, out_dir / "metric_distributions.png"))
+        plt.close(fig)
+    return files
+
+
+def _edges(x: np.ndarray, design: str) -> np.ndarray:
+    u = np.unique(x)
+    if design == "grid" and u.size <= 40:
+        if u.size == 1:
+            return np.array([u[0] - 0.5, u[0] + 0.5]) if u[0] == 0 else u[0] * np.array([0.9, 1.1])
+        mid = (u[1:] + u[:-1]) / 2
+        return np.r_[u[0] - (mid[0] - u[0]), mid, u[-1] + (u[-1] - mid[-1])]
+    return np.linspace(x.min(), x.max(), 9) if x.max() > x.min() else np.array([x.min() - 1, x.max() + 1])
+
+
+def _binned(x, ok, design):
+    e = _edges(x, design)
+    k = np.clip(np.searchsorted(e, x, side="right") - 1, 0, len(e) - 2)
+    xs, rate, lo, hi = [], [], [], []
+    for b in range(len(e) - 1):
+        sel = k == b
+        n = int(sel.sum())
+        if n:
+            xs.append((e[b] + e[b + 1]) / 2 if design != "grid" else float(np.mean(x[sel])))
+            s = int(ok[sel].sum())
+            rate.append(s / n)
+            w = wilson(s, n)
+            lo.append(w[0])
+            hi.append(w[1])
+    return xs, rate, lo, hi
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+    return path
+
+
+def _fmt(x, nd=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}g}"
+
+
+def markdown(summaries: list[dict]) -> str:
+    """One table over every variant of every sweep (the README's "Sweeps" section)."""
+    lines = ["| sweep | variant | runs | success [95 % CI] | failed | max pendulum deflection "
+             "p50 / p95 [deg] | survives up to |",
+             "|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        for v in s["variants"]:
+            p = (v.get("percentiles") or {}).get("max_pendulum_deflection_deg")
+            pend = f"{_fmt(p['p50'])} / {_fmt(p['p95'])}" if p else "-"
+            surv = v.get("survives_up_to") or {}
+            st = "; ".join(f"{k.split('.', 1)[1]} = {_fmt(val)}" if val is not None
+                           else f"{k.split('.', 1)[1]}: none" for k, val in surv.items()) or "-"
+            lo, hi = v["success_ci95"]
+            rate = v["success_rate"]
+            fail = f"{v['failed']}" + (f" (first at {_fmt(v['earliest_failure_s'])} s)"
+                                       if v.get("earliest_failure_s") is not None else "")
+            lines.append(f"| {s['name']} | {v['name']} | {v['runs']} | "
+                         f"{_fmt(100 * rate if rate is not None else None)} % "
+                         f"[{100 * lo:.1f}, {100 * hi:.1f}] | {fail} | {pend} | {st} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,129 @@
+"""One sweep run on a worker, with the FMUs loaded once per worker and reused.
+
+A Dask worker process imports this module once; :func:`run_task` keeps, per thread and per
+variant, the variant's resolved scenario (modelDescription.xml read once) and an
+:class:`~cosim.master.InstancePool` (every FMU extracted, loaded and instantiated once; a
+later run starts from fmi2Reset). A run only sets its parameters, steps and computes the
+metrics of :mod:`cosim.metrics` exactly as ``cosim run`` does: the same master, the same
+C kernel, the same ``compute_metrics`` call, so a sweep row's metrics equal those of the same
+run done alone (tests/cosim/test_sweep.py checks it).
+
+The row never raises: an FMU error is a row with status ``diverged`` (a non-finite value:
+the run left the model's domain) or ``fmu_error``, anything else a row with status ``error``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+import traceback
+from dataclasses import replace
+from typing import Any
+
+from ..master import FmuError, InstancePool, Master
+from ..metrics import compute_metrics
+from ..resolve import ResolvedScenario, resolve
+from ..scenario import Scenario
+from .spec import apply_overrides
+
+_local = threading.local()
+
+
+def _cache() -> dict:
+    c = getattr(_local, "cache", None)
+    if c is None:
+        c = _local.cache = {}
+    return c
+
+
+def _variant(key: str, scenario: Scenario, fmu_dir: str | None):
+    """(resolved variant scenario, instance pool) of this thread, created on first use."""
+    c = _cache()
+    if key not in c:
+        c[key] = (resolve(scenario, fmu_dir=fmu_dir), InstancePool())
+    return c[key]
+
+
+def close_all() -> None:
+    """Free every pooled FMU instance of this thread (tests, benchmarks)."""
+    c = _cache()
+    for _, pool in c.values():
+        pool.close()
+    c.clear()
+
+
+def classify(e: BaseException) -> str:
+    if isinstance(e, FmuError):
+        return "diverged" if "not finite" in str(e) else "fmu_error"
+    return "error"
+
+
+def simulate_row(resolved_variant: ResolvedScenario, params: dict[str, Any],
+                 pool: InstancePool | None) -> dict:
+    """Run the variant with ``params`` ("fmu.param" -> value) set; the metrics dict plus
+    ``status``, ``error``, ``fail_time_s``. Records only what the metrics read."""
+    base = resolved_variant.scenario
+    s = apply_overrides(base, params) if params else base
+    s = replace(s, record=[])  # with metric signals declared, only they are recorded
+    res_s = ResolvedScenario(s, resolved_variant.fmu_paths, resolved_variant.models)
+    master = Master(res_s, quiet=True)
+    out: dict[str, Any] = {"status": "ok", "error": None, "fail_time_s": None}
+    try:
+        res = master.run(pool=pool)
+    except Exception as e:  # noqa: BLE001 - a failed run is a row, never a crash
+        out["status"] = classify(e)
+        out["error"] = str(e).splitlines()[0][:500] if str(e) else type(e).__name__
+        out["fail_time_s"] = getattr(e, "time", None)
+        part = getattr(e, "partial", None)
+        m = {}
+        if part is not None and part.time.size:
+            m = compute_metrics(part.as_dict(), part.time, s.metrics, s.limits,
+                                scenario=s.name, coupling=master.coupling,
+                                wall_seconds=part.wall_seconds, steps=part.steps)
+        out.update(m)
+        return out
+    m = compute_metrics(res.as_dict(), res.time, s.metrics, s.limits, scenario=s.name,
+                        coupling=master.coupling, wall_seconds=res.wall_seconds, steps=res.steps)
+    out.update(m)
+    return out
+
+
+def run_task(task: dict) -> dict:
+    """A Dask task: one run of the sweep -> one row (see :mod:`cosim.sweep.table`)."""
+    t0 = time.perf_counter()
+    row = {"run_id": task["run_id"], "variant": task["variant"],
+           "variant_index": task["variant_index"], "sample": task["sample"],
+           "seed": task["seed"], "params": task["params"], "worker_pid": os.getpid()}
+    try:
+        resolved, pool = _variant(task["variant_key"], task["scenario"], task.get("fmu_dir"))
+        row.update(simulate_row(resolved, task["params"], pool))
+    except Exception as e:  # noqa: BLE001
+        row.update({"status": "error", "fail_time_s": None,
+                    "error": "".join(traceback.format_exception_only(e)).strip()[:500]})
+    row["run_seconds"] = time.perf_counter() - t0
+    return row
+
+
+def is_success(row: dict, success: dict) -> bool:
+    """The sweep's success criterion (docs/sweeps.md): the run completed, and (by default)
+    the pendulum was upright at the switch and kept up to the end, and no limit was hit."""
+    if row.get("status") != "ok":
+        return False
+    if success.get("upright", True) and row.get("swingup_success") is not True:
+        return False
+    if success.get("within_limits", True) and row.get("limit_violations"):
+        return False
+    for k, bound in success.get("max", {}).items():
+        v = row.get(k)
+        if isinstance(v, list):
+            v = max((x for x in v if x is not None), default=None)
+        if v is None or (isinstance(v, float) and math.isnan(v)) or v > bound:
+            return False
+    return True
+
+
+def jsonable(v):
+    return json.loads(json.dumps(v, default=float))
