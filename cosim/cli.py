@@ -60,6 +60,11 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--json", action="store_true", help="print only the JSON object")
 
     sub.add_parser("params", help="print the default parameter set with the source of every value")
+
+    # --- cosim sweep (issue 9): parameter sweeps and variant comparisons on Dask
+    sw = sub.add_parser("sweep", help="run a parameter sweep (grid or Monte-Carlo) x variants on Dask")
+    from .sweep.command import add_arguments as _sweep_arguments
+    _sweep_arguments(sw)
     return p
 
 
@@ -99,6 +104,9 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "bench":
         from .commands import bench
         return bench(args.names, json_only=args.json)
+    if args.command == "sweep":
+        from .sweep.command import main as sweep_main
+        return sweep_main(args)
     if args.command == "validate":
         from .commands import validate
         return validate(args.fmus)

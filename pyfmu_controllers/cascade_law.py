@@ -49,6 +49,12 @@ N_R = 7
 #: Desired orientation of the tool attachment point, the rotation part of (2.3).
 R_DESIRED = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 
+#: Singularity-robust inverse (this project's variant, not in the thesis): the threshold of the
+#: manipulability mu = det(J J^T) below which the damping of (4.23) grows. mu = 4.3e-3 at r0
+#: (smallest singular value of J 0.16); 9e-4 is reached when the elbow has opened by about
+#: 0.6 rad (q4 = 0.45 rad, smallest singular value 0.07), 0 at the stretched elbow q4 = 0.
+SR_MU0 = 9e-4
+
 STATE_NAMES = ["active", "r_I[1]", "r_I[2]", "r_d_int[1]", "r_d_int[2]", "rd_d_int[1]", "rd_d_int[2]"]
 
 
@@ -67,6 +73,7 @@ def variant_defaults(variant: str = "simulation", pset: ParameterSet | None = No
         "q_r0": np.asarray(pset.q0[:N_R], float), "B_tilde": W.B_TILDE,
         "use_coriolis": float(v.use_coriolis), "robot_gravity_compensated": float(v.robot_gravity_compensated),
         "use_elastic_mass": float(v.use_elastic_mass), "outer_uses_desired": 0.0,
+        "sr_lambda_max": 0.0, "sr_mu0": SR_MU0,
     }
 
 
@@ -109,6 +116,12 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     cE = p.scalar("use_elastic_mass", "", "1: D~ = D + diag(B~, 0, 0) in (4.25) (4.27-4.28)", dflt["use_elastic_mass"])
     cD = p.scalar("outer_uses_desired", "", "1: outer LQR uses the integrated r_d, rd_d; 0: measured r, rd",
                   dflt["outer_uses_desired"])
+    lam_max = p.scalar("sr_lambda_max", "", "singularity-robust inverse (not in the thesis): largest damping "
+                       "lambda of J^T (J J^T + lambda^2 I)^-1 in (4.23); 0 (default): the exact J^+ of (4.23)",
+                       dflt["sr_lambda_max"], "this project (Nakamura & Hanafusa 1986 variable damping)")
+    mu0 = p.scalar("sr_mu0", "", "manipulability det(J J^T) below which the damping grows, "
+                   "lambda^2 = sr_lambda_max^2 (1 - mu/sr_mu0)^2", dflt["sr_mu0"],
+                   "assumed: mu at q4 = 0.45 rad, see SR_MU0")
     P = p.add_model_parameters(pset)
     t = ca.SX.sym("t")
 
@@ -144,7 +157,14 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     w_task = zdd_d - K1 * dzd - K0 * dz - Jdot @ qd
     q_d0 = ca.vertcat(q_r0, 0, 0)
     z0 = -K1n * qd - K0n * (q - q_d0)
-    v = z0 + J.T @ dyn.cholesky_solve(J @ J.T, w_task - J @ z0)
+    # (4.23) J^+ = J^T (J J^T)^-1, or with sr_lambda_max > 0 the singularity-robust inverse
+    # J^T (J J^T + lambda^2 I)^-1 whose damping rises as the manipulability mu = det(J J^T)
+    # falls below sr_mu0 (zero above it: the exact (4.23) away from the singularity). With
+    # sr_lambda_max = 0, lambda^2 = 0 and J J^T + 0 is bit-identical to J J^T.
+    JJt = J @ J.T
+    mu = _ldl_det(JJt)
+    lam2 = ca.if_else(mu < mu0, lam_max ** 2 * (1 - mu / mu0) ** 2, 0)
+    v = z0 + J.T @ dyn.cholesky_solve(JJt + lam2 * ca.SX.eye(6), w_task - J @ z0)
 
     js = system.joints(q, P)
     zeros = ca.SX.zeros(N_Q)
@@ -179,6 +199,24 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
         t=t, xd=xs.sym, u=u.sym, p=p_sym, w=ca.SX(0, 1), y=y, xd_next=xd_next, xd0=xd0,
         states=xs.vars, inputs=u.vars, outputs=ys.vars, parameters=p_vars, checks=checks, sources=p.sources,
         notes=[f"variant {variant}", "desired trajectory integrated exactly for a ZOH acceleration"])
+
+
+def _ldl_det(M: ca.SX) -> ca.SX:
+    """det(M) of a symmetric positive semi-definite M as the product of its LDL^T pivots."""
+    n = M.shape[0]
+    L = [[None] * n for _ in range(n)]
+    Dg = [None] * n
+    for i in range(n):
+        for k in range(i + 1):
+            s = M[i, k] - sum((L[i][m] * L[k][m] * Dg[m] for m in range(k)), ca.SX(0))
+            if k == i:
+                Dg[i] = s
+            else:
+                L[i][k] = s / Dg[k]
+    det = Dg[0]
+    for d in Dg[1:]:
+        det = det * d
+    return det
 
 
 # --- numpy reference -----------------------------------------------------------------------------
@@ -220,7 +258,10 @@ def reference_step(xd, u, prm: dict, model, Ts: float = W.TS):
     dzd = zd - np.r_[rd_d, 0, 0, 0]
     K0, K1 = np.diag(prm["K0"]), np.diag(prm["K1"])
     K0n, K1n = np.diag(prm["K0n"]), np.diag(prm["K1n"])
-    Jp = np.linalg.pinv(J)
+    mu = np.linalg.det(J @ J.T)
+    lam2 = prm.get("sr_lambda_max", 0.0) ** 2 * (1 - mu / prm.get("sr_mu0", SR_MU0)) ** 2 \
+        if mu < prm.get("sr_mu0", SR_MU0) else 0.0
+    Jp = np.linalg.pinv(J) if lam2 == 0 else J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(6))
     q_d0 = np.r_[prm["q_r0"], 0.0, 0.0]
     v = Jp @ (np.r_[a, 0, 0, 0, 0] - K1 @ dzd - K0 @ dz - Jdot @ qd) + (np.eye(9) - Jp @ J) @ (-K1n @ qd - K0n @ (q - q_d0))
     D = model.mass_matrix(q) + prm["use_elastic_mass"] * np.diag(np.r_[prm["B_tilde"], 0.0, 0.0])

@@ -15,10 +15,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .runner import SchedulerError, SweepInterrupted, default_out_dir, run_sweep
-from .spec import SweepError, SweepSpec, load_spec, shipped_specs
-from .summary import markdown, summarize, write_plots, write_summary
-from .table import SweepTable, read_results
+_LAZY = {  # imported on first use, so that `cosim --help` does not load pyarrow and Dask
+    "SchedulerError": "runner", "SweepInterrupted": "runner", "default_out_dir": "runner",
+    "run_sweep": "runner", "SweepError": "spec", "SweepSpec": "spec", "load_spec": "spec",
+    "shipped_specs": "spec", "markdown": "summary", "summarize": "summary",
+    "write_plots": "summary", "write_summary": "summary", "SweepTable": "table",
+    "read_results": "table",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(name)
 
 __all__ = ["SchedulerError", "SweepError", "SweepInterrupted", "SweepSpec", "SweepTable",
            "default_out_dir", "load_spec", "markdown", "read_results", "run_sweep",
@@ -30,6 +41,11 @@ def sweep(spec_or_path, out_dir: str | Path | None = None, *, plots: bool = True
     """Load (check) the spec, run what is missing, write the table, summary.json and plots;
     returns the summary dict. ``kw``: :func:`run_sweep` options (scheduler, n_workers,
     resume, overwrite, quiet, client)."""
+    from .runner import run_sweep
+    from .spec import SweepSpec, load_spec
+    from .summary import summarize, write_plots, write_summary
+    from .table import read_results
+
     spec = spec_or_path if isinstance(spec_or_path, SweepSpec) else load_spec(spec_or_path)
     out = run_sweep(spec, out_dir, **kw)
     table = read_results(out)

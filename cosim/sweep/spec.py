@@ -38,6 +38,7 @@ TOP_KEYS = {
     "stop_time": "a positive number of seconds: overrides the base scenario's",
     "fmu_dir": "the FMU folder (default: the base scenario's)",
     "parameters": 'a table of "<fmu>.<parameter>" = { ... } design axes',
+    "set": 'a table of "<fmu>.<parameter>" = value: overrides of every variant',
     "variants": "an array of tables [[variants]] with name = ...",
     "success": "a table: upright, within_limits, max = { metric = bound }",
     "summary": "a table: metrics = [...], plot = [...]",
@@ -483,6 +484,11 @@ def load_spec(path: str | Path) -> SweepSpec:
         vbase = _resolve_base(c, rv["base"], key + ".base", p.parent) if "base" in rv else base
         params = rv.get("parameters", {})
         files = rv.get("files", {})
+        common = data.get("set", {})
+        if not isinstance(common, dict):
+            raise c.err("set", _show(common), TOP_KEYS["set"])
+        if isinstance(params, dict):
+            params = {**common, **params}
         for k2, tab in (("parameters", params), ("files", files)):
             if not isinstance(tab, dict):
                 raise c.err(f"{key}.{k2}", _show(tab), VARIANT_KEYS[k2])
@@ -533,7 +539,9 @@ def load_spec(path: str | Path) -> SweepSpec:
             if not isinstance(raw_s[b], bool):
                 raise c.err(f"success.{b}", _show(raw_s[b]), "true or false")
             success[b] = raw_s[b]
-    from ..metrics import KEYS as METRIC_KEYS
+    from ..metrics import KEYS
+
+    METRIC_KEYS = list(KEYS) + ["min_elbow_deg"]
 
     for mk, bound in (raw_s.get("max") or {}).items():
         if mk not in METRIC_KEYS:

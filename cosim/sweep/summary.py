@@ -63,7 +63,8 @@ def summarize(table: pa.Table, spec, results_path: Path) -> dict:
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
         pct = {}
         for m in spec.summary_metrics:
-            xs = np.array([_scalar(r.get(m)) for r in vr if r["status"] == "ok"], float)
+            xs = np.array([_scalar(r.get(m)) for r in vr
+                           if r["status"] == "ok" or m == "min_elbow_deg"], float)
             xs = xs[np.isfinite(xs)]
             pct[m] = ({f"p{q}": float(np.percentile(xs, q)) for q in PERCENTILES}
                       if xs.size else None)
@@ -208,12 +209,14 @@ def _fmt(x, nd=3):
 def markdown(summaries: list[dict]) -> str:
     """One table over every variant of every sweep (the README's "Sweeps" section)."""
     lines = ["| sweep | variant | runs | success [95 % CI] | failed | max pendulum deflection "
-             "p50 / p95 [deg] | survives up to |",
-             "|---|---|---|---|---|---|---|"]
+             "p50 / p95 [deg] | min elbow q4 p5 [deg] | survives up to |",
+             "|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         for v in s["variants"]:
             p = (v.get("percentiles") or {}).get("max_pendulum_deflection_deg")
             pend = f"{_fmt(p['p50'])} / {_fmt(p['p95'])}" if p else "-"
+            el = (v.get("percentiles") or {}).get("min_elbow_deg")
+            elbow = _fmt(el["p5"]) if el else "-"
             surv = v.get("survives_up_to") or {}
             st = "; ".join(f"{k.split('.', 1)[1]} = {_fmt(val)}" if val is not None
                            else f"{k.split('.', 1)[1]}: none" for k, val in surv.items()) or "-"
@@ -223,5 +226,5 @@ def markdown(summaries: list[dict]) -> str:
                                        if v.get("earliest_failure_s") is not None else "")
             lines.append(f"| {s['name']} | {v['name']} | {v['runs']} | "
                          f"{_fmt(100 * rate if rate is not None else None)} % "
-                         f"[{100 * lo:.1f}, {100 * hi:.1f}] | {fail} | {pend} | {st} |")
+                         f"[{100 * lo:.1f}, {100 * hi:.1f}] | {fail} | {pend} | {elbow} | {st} |")
     return "\n".join(lines) + "\n"

@@ -9,7 +9,8 @@ A resumed sweep reads the run ids of the parts and runs only the others.
 Columns: ``run_id``, ``variant``, ``variant_index``, ``sample``, ``seed``, one column per
 swept parameter (``param:<fmu>.<name>``, a float or a list of floats for a vector axis),
 ``status`` (ok, diverged, fmu_error, error, worker_lost), ``success``, ``error``,
-``fail_time_s``, ``worker_pid``, ``run_seconds``, then every metric of
+``fail_time_s``, ``worker_pid``, ``run_seconds``, ``min_elbow_deg`` (min |q4|: distance to the
+stretched-elbow singularity), then every metric of
 :data:`cosim.metrics.KEYS` (per-axis metrics as lists; ``limit_violations`` and ``notes``
 as JSON text).
 """
@@ -47,7 +48,8 @@ def schema(axes) -> pa.Schema:
         fields.append(pa.field(f"param:{a.ref}", t))
     fields += [pa.field("status", pa.string()), pa.field("success", pa.bool_()),
                pa.field("error", pa.string()), pa.field("fail_time_s", pa.float64()),
-               pa.field("worker_pid", pa.int64()), pa.field("run_seconds", pa.float64())]
+               pa.field("worker_pid", pa.int64()), pa.field("run_seconds", pa.float64()),
+               pa.field("min_elbow_deg", pa.float64())]
     for k in KEYS:
         if k in LIST_METRICS:
             t = pa.list_(pa.float64())
@@ -67,7 +69,7 @@ def flat_row(row: dict) -> dict:
     """A worker's row (params nested, metrics as computed) -> the table's columns."""
     out = {k: row.get(k) for k in ("run_id", "variant", "variant_index", "sample", "seed",
                                    "status", "success", "error", "fail_time_s", "worker_pid",
-                                   "run_seconds")}
+                                   "run_seconds", "min_elbow_deg")}
     for ref, v in (row.get("params") or {}).items():
         out[f"param:{ref}"] = v
     for k in KEYS:

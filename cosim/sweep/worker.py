@@ -23,6 +23,8 @@ import traceback
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from ..master import FmuError, InstancePool, Master
 from ..metrics import compute_metrics
 from ..resolve import ResolvedScenario, resolve
@@ -57,8 +59,18 @@ def close_all() -> None:
 
 def classify(e: BaseException) -> str:
     if isinstance(e, FmuError):
-        return "diverged" if "not finite" in str(e) else "fmu_error"
+        text = str(e)
+        return "diverged" if ("non-finite" in text or "not finite" in text) else "fmu_error"
     return "error"
+
+
+def error_text(e: BaseException) -> str:
+    """The first line of the error and, for an FMU error, the FMU's last log message."""
+    text = str(e).splitlines()[0] if str(e) else type(e).__name__
+    msgs = getattr(e, "messages", None)
+    if msgs:
+        text += f" | FMU log: {msgs[-1][2]}"
+    return text[:800]
 
 
 def simulate_row(resolved_variant: ResolvedScenario, params: dict[str, Any],
@@ -75,7 +87,7 @@ def simulate_row(resolved_variant: ResolvedScenario, params: dict[str, Any],
         res = master.run(pool=pool)
     except Exception as e:  # noqa: BLE001 - a failed run is a row, never a crash
         out["status"] = classify(e)
-        out["error"] = str(e).splitlines()[0][:500] if str(e) else type(e).__name__
+        out["error"] = error_text(e)
         out["fail_time_s"] = getattr(e, "time", None)
         part = getattr(e, "partial", None)
         m = {}
@@ -84,11 +96,27 @@ def simulate_row(resolved_variant: ResolvedScenario, params: dict[str, Any],
                                 scenario=s.name, coupling=master.coupling,
                                 wall_seconds=part.wall_seconds, steps=part.steps)
         out.update(m)
+        out["min_elbow_deg"] = min_elbow_deg(part, s)
         return out
     m = compute_metrics(res.as_dict(), res.time, s.metrics, s.limits, scenario=s.name,
                         coupling=master.coupling, wall_seconds=res.wall_seconds, steps=res.steps)
     out.update(m)
+    out["min_elbow_deg"] = min_elbow_deg(res, s)
     return out
+
+
+def min_elbow_deg(res, s: Scenario) -> float | None:
+    """min |q4| in degrees (finite samples): how close the arm came to the stretched-elbow
+    singularity q4 = 0 of the Cartesian controller's Jacobian (4.23). A sweep column, not a
+    cosim.metrics metric."""
+    refs = s.metrics.get("q")
+    if res is None or not refs or len(refs) < 4:
+        return None
+    q4 = res.get(f"{refs[3][0]}.{refs[3][1]}")
+    if q4 is None:
+        return None
+    q4 = np.abs(q4[np.isfinite(q4)])
+    return float(np.degrees(q4.min())) if q4.size else None
 
 
 def run_task(task: dict) -> dict:
