@@ -55,6 +55,8 @@ PARAM_KEYS = {
     "std": "a positive number (normal)",
     "relative_std": "a positive number: std as a fraction of the FMU default (normal)",
     "clip": "[low, high]: draws of a normal distribution are clipped to this interval",
+    "common": "true: one draw for every entry of a vector axis (e.g. all of I[9,1..3] scaled "
+              "together), false (default): an independent draw per entry",
 }
 VARIANT_KEYS = {
     "name": "a string",
@@ -108,6 +110,23 @@ class Axis:
     std: list[float] | None = None
     lows: list[float] | None = None  # per scalar bounds (relative ranges)
     highs: list[float] | None = None
+    common: bool = False             # one draw for every entry (a vector axis)
+
+    def corners(self) -> list[list[float]]:
+        """The extreme points of what the axis can produce (a constraint linear in the values
+        holds everywhere if it holds at these)."""
+        if self.kind in ("values", "choice"):
+            return [list(np.atleast_1d(np.asarray(v, float))) for v in self.values]
+        if self.kind == "normal":
+            lo = [self.low] * len(self.names) if self.low is not None else \
+                [m - 5 * s for m, s in zip(self.mean, self.std)]
+            hi = [self.high] * len(self.names) if self.high is not None else \
+                [m + 5 * s for m, s in zip(self.mean, self.std)]
+        else:
+            lo, hi = self.lows, self.highs
+        if self.common:
+            return [list(lo), list(hi)]
+        return [list(c) for c in itertools.product(*zip(lo, hi))]
 
     @property
     def column(self) -> str:
@@ -185,12 +204,15 @@ def _draw(a: Axis, rng: np.random.Generator, n: int) -> list[Any]:
     if a.kind in ("values", "choice"):
         idx = rng.integers(0, len(a.values), size=n)
         return [a.values[i] for i in idx]
+    shape = (n, 1) if a.common else (n, k)
     if a.kind == "uniform":
-        x = rng.uniform(np.array(a.lows), np.array(a.highs), size=(n, k))
+        lo, hi = np.array(a.lows), np.array(a.highs)
+        x = lo + rng.uniform(0.0, 1.0, size=shape) * (hi - lo)
     elif a.kind == "log-uniform":
-        x = np.exp(rng.uniform(np.log(a.lows), np.log(a.highs), size=(n, k)))
+        lo, hi = np.log(a.lows), np.log(a.highs)
+        x = np.exp(lo + rng.uniform(0.0, 1.0, size=shape) * (hi - lo))
     else:  # normal
-        x = rng.normal(np.array(a.mean), np.array(a.std), size=(n, k))
+        x = np.array(a.mean) + rng.standard_normal(size=shape) * np.array(a.std)
         if a.low is not None:
             x = np.clip(x, a.low, a.high)
     return [float(r[0]) if k == 1 else [float(v) for v in r] for r in x]
@@ -341,9 +363,13 @@ def _axis(c: _Check, ref: str, raw: Any, design: str, resolved: ResolvedScenario
             raise c.err(key + ".distribution", f"unknown distribution {_show(dist)}",
                         PARAM_KEYS["distribution"], suggest(str(dist), DISTRIBUTIONS) or None)
         ax.kind = dist
-        allowed = {"uniform": {"distribution", "low", "high", "relative"},
-                   "log-uniform": {"distribution", "low", "high"},
-                   "normal": {"distribution", "mean", "std", "relative_std", "clip"},
+        if "common" in raw:
+            if not isinstance(raw["common"], bool):
+                raise c.err(key + ".common", _show(raw["common"]), "true or false")
+            ax.common = raw["common"]
+        allowed = {"uniform": {"distribution", "low", "high", "relative", "common"},
+                   "log-uniform": {"distribution", "low", "high", "common"},
+                   "normal": {"distribution", "mean", "std", "relative_std", "clip", "common"},
                    "choice": {"distribution", "values"}}[dist]
         for extra in set(raw) - allowed:
             raise c.err(f"{key}.{extra}", f"not a setting of the {dist} distribution",
@@ -396,6 +422,44 @@ def _axis(c: _Check, ref: str, raw: Any, design: str, resolved: ResolvedScenario
                 e.args = (str(e) + f" ({e.hint})",)
             raise
     return ax
+
+
+_INERTIA = re.compile(r"I\[(\d+),([123])\]\Z")
+
+
+def _check_inertia(c: _Check, axes: list[Axis], v: Variant, res: ResolvedScenario) -> None:
+    """The principal moments of a body must satisfy the triangle inequality (Ixx <= Iyy + Izz
+    and its permutations) at every corner of the design, before any run (the plant would
+    reject the run with fmi2Error)."""
+    touched: dict[tuple[str, str], list[Axis]] = {}
+    for a in axes:
+        for n in a.names:
+            m = _INERTIA.match(n)
+            if m:
+                touched.setdefault((a.fmu, m[1]), [])
+                if a not in touched[(a.fmu, m[1])]:
+                    touched[(a.fmu, m[1])].append(a)
+    for (fmu, body), axs in touched.items():
+        names = [f"I[{body},{i}]" for i in (1, 2, 3)]
+        params = v.scenario.fmus[fmu].parameters
+        base = [float(params.get(n, _default(res.models[fmu].variables[n]))) for n in names]
+        for combo in itertools.product(*[a.corners() for a in axs]):
+            val = list(base)
+            for a, corner in zip(axs, combo):
+                for n, x in zip(a.names, corner):
+                    if n in names:
+                        val[names.index(n)] = x
+            for i in range(3):
+                j, k = [x for x in range(3) if x != i]
+                if val[j] + val[k] < val[i]:
+                    raise c.err(axs[0].key, f"{fmu}.{names[j]} + {fmu}.{names[k]} = "
+                                f"{val[j] + val[k]:.6g} < {fmu}.{names[i]} = {val[i]:.6g} in "
+                                f"a corner of the design ({v.key}): non-physical (the "
+                                "principal moments of inertia must satisfy the triangle "
+                                "inequality)", "ranges whose every combination keeps "
+                                "Ixx <= Iyy + Izz and its permutations",
+                                "scale the moments together: one vector axis "
+                                f'"{fmu}.I[{body},1..3]" with common = true')
 
 
 def apply_overrides(s: Scenario, params: dict[str, Any], files: dict[str, str] | None = None,
@@ -526,6 +590,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         for v in variants:  # every variant must have the swept parameter
             ax = _axis(c, ref, raw, design, resolved[v.name])
         axes.append(ax)
+    for v in variants:
+        _check_inertia(c, axes, v, resolved[v.name])
     if design == "monte-carlo" and "runs" not in data:
         raise c.err("runs", "missing", TOP_KEYS["runs"])
 

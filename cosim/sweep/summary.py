@@ -74,7 +74,14 @@ def summarize(table: pa.Table, spec, results_path: Path) -> dict:
                  "success_rate": k / n if n else None, "success_ci95": [lo, hi],
                  "statuses": statuses, "percentiles": pct,
                  "earliest_failure_s": min(fails) if fails else None}
-        if spec.design == "grid" and scalar_plot:
+        if spec.design == "grid" and len(scalar_plot) == 2:
+            # the largest value of the first axis survived, at each value of the second
+            c1, c2 = scalar_plot
+            entry["survives_up_to"] = {c1[6:]: {
+                f"{c2[6:]} = {y:g}": _survives([r[c1] for r in vr if r[c2] == y],
+                                               [bool(r["success"]) for r in vr if r[c2] == y])
+                for y in sorted({r[c2] for r in vr})}}
+        elif spec.design == "grid" and scalar_plot:
             entry["survives_up_to"] = {c[6:]: _survives([r[c] for r in vr],
                                                         [bool(r["success"]) for r in vr])
                                        for c in scalar_plot}
@@ -218,8 +225,15 @@ def markdown(summaries: list[dict]) -> str:
             el = (v.get("percentiles") or {}).get("min_elbow_deg")
             elbow = _fmt(el["p5"]) if el else "-"
             surv = v.get("survives_up_to") or {}
-            st = "; ".join(f"{k.split('.', 1)[1]} = {_fmt(val)}" if val is not None
-                           else f"{k.split('.', 1)[1]}: none" for k, val in surv.items()) or "-"
+            parts = []
+            for k, val in surv.items():
+                short = k.split(".", 1)[1]
+                if isinstance(val, dict):  # per value of the second axis
+                    parts += [f"{short} <= {_fmt(x)} at {c.split('.', 1)[1]}" if x is not None
+                              else f"none at {c.split('.', 1)[1]}" for c, x in val.items()]
+                else:
+                    parts.append(f"{short} <= {_fmt(val)}" if val is not None else "none")
+            st = "; ".join(parts) or "-"
             lo, hi = v["success_ci95"]
             rate = v["success_rate"]
             fail = f"{v['failed']}" + (f" (first at {_fmt(v['earliest_failure_s'])} s)"

@@ -1,0 +1,258 @@
+"""`cosim sweep` on a real Dask LocalCluster (worker processes): rows equal single `cosim run`s,
+determinism, resume, a killed worker, bad specs, a dead scheduler, the README table."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from cosim.sweep import SchedulerError, SweepError, SweepInterrupted, load_spec, run_sweep
+from cosim.sweep.table import VOLATILE, read_results
+
+ROOT = Path(__file__).resolve().parents[2]
+FMUS = ROOT / "build" / "fmus"
+pytestmark = pytest.mark.skipif(not (FMUS / "CascadeStabilizer.fmu").is_file(),
+                                reason="project FMUs not built (cosim build)")
+
+# 3 s of the default scenario: swing-up, switch at 2.3 s, 0.7 s of stabilization
+GRID = f"""
+name = "t-grid"
+base = "thesis-stabilization"
+stop_time = 3.0
+fmu_dir = "{FMUS}"
+[parameters]
+"plant.m[9]" = {{ relative_values = [-0.1, 0.15] }}
+[[variants]]
+name = "sim"
+[[variants]]
+name = "no-coriolis"
+parameters = {{ "cascade.use_coriolis" = 0.0 }}
+"""
+
+MC = f"""
+name = "t-mc"
+base = "thesis-stabilization"
+stop_time = 1.0
+fmu_dir = "{FMUS}"
+design = "monte-carlo"
+runs = 6
+seed = 4
+[parameters]
+"plant.m[9]" = {{ distribution = "uniform", relative = 0.2 }}
+"sensors.q_offset[1..2]" = {{ distribution = "normal", mean = 0.0, std = 0.001 }}
+"plant.I[9,3]" = {{ distribution = "log-uniform", low = 8.0e-5, high = 1.0e-4 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=":0")
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _spec(tmp_path, text, name="spec.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return load_spec(p)
+
+
+def _rows(out):
+    t = read_results(out)
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in t.to_pylist()]
+
+
+def test_rows_equal_single_cosim_runs(tmp_path, client):
+    """Every row's metrics equal those of the same run done alone with `cosim run`."""
+    from cosim.results import run_scenario
+
+    spec = _spec(tmp_path, GRID)
+    out = run_sweep(spec, tmp_path / "out", client=client, quiet=True)
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
+    base = (ROOT / "cosim/scenarios/thesis-stabilization.toml").read_text()
+    m9 = 0.186075  # Table A.2, the FMU default that relative_values scale
+    for r in rows:
+        # the same run as a scenario file, written by hand (not by the sweep's override code)
+        text = base.replace("stop_time = 10.0", "stop_time = 3.0").replace(
+            'file = "SphericalPendulumRobot.fmu"',
+            f'file = "SphericalPendulumRobot.fmu"\nparameters = {{ "m[9]" = {r["param:plant.m[9]"]!r} }}')
+        if r["variant"] == "no-coriolis":
+            text = text.replace('file = "CascadeStabilizer.fmu"',
+                                'file = "CascadeStabilizer.fmu"\nparameters = { use_coriolis = 0.0 }')
+        f = tmp_path / f"run{r['run_id'].replace(':', '_')}.toml"
+        f.write_text(text)
+        single = run_scenario(f, out_dir=tmp_path / f"single{f.stem}", quiet=True, plots=False,
+                              fmu_dir=FMUS).metrics
+        compared = 0
+        for k, v in single.items():
+            if k in VOLATILE or k in ("init_seconds", "loop_seconds", "us_per_step"):
+                continue
+            got = r[k]
+            if k in ("limit_violations", "notes"):
+                got = json.loads(got)
+            assert got == v, (r["run_id"], k, got, v)
+            compared += 1
+        assert compared >= 15
+    assert sorted(round(r["param:plant.m[9]"] / m9, 12) for r in rows) == [0.9, 0.9, 1.15, 1.15]
+    # the grid reaches the stabilizer: the metrics compared are not all empty
+    assert all(r["switch_time_s"] is not None and 2.0 < r["switch_time_s"] < 2.6 for r in rows)
+
+
+def test_same_seed_same_table_and_resume(tmp_path, client):
+    spec = _spec(tmp_path, MC)
+    a = _rows(run_sweep(spec, tmp_path / "a", client=client, quiet=True))
+    b = _rows(run_sweep(spec, tmp_path / "b", client=client, quiet=True))
+    assert a == b and len(a) == 6
+    assert len({r["param:plant.m[9]"] for r in a}) == 6  # six different draws
+    # a different seed gives different draws
+    other = _spec(tmp_path, MC.replace("seed = 4", "seed = 5"), "other.toml")
+    c = _rows(run_sweep(other, tmp_path / "c", client=client, quiet=True))
+    assert [r["param:plant.m[9]"] for r in c] != [r["param:plant.m[9]"] for r in a]
+
+    # interrupted after 2 rows (Ctrl-C: KeyboardInterrupt in the loop), then resumed
+    seen = []
+
+    def stop(row):
+        seen.append(row)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SweepInterrupted) as ei:
+        run_sweep(spec, tmp_path / "r", client=client, quiet=True, on_row=stop)
+    kept = pq.read_table(tmp_path / "r" / "parts").num_rows
+    assert kept >= 2 and ei.value.done == kept
+    with pytest.raises(FileExistsError):  # not resumed, not overwritten: refused
+        run_sweep(spec, tmp_path / "r", client=client, quiet=True)
+    resumed = _rows(run_sweep(spec, tmp_path / "r", client=client, quiet=True, resume=True))
+    assert resumed == a
+
+
+def test_killed_worker_sweep_finishes(tmp_path, client):
+    spec = _spec(tmp_path, MC.replace("runs = 6", "runs = 8"))
+    ref = {r["run_id"]: r for r in _rows(run_sweep(spec, tmp_path / "ref", client=client,
+                                                   quiet=True))}
+    killed = []
+
+    def kill(row):
+        if not killed:  # the worker that just finished a run is running the next one
+            killed.append(row["worker_pid"])
+            os.kill(row["worker_pid"], signal.SIGKILL)
+
+    rows = _rows(run_sweep(spec, tmp_path / "k", client=client, quiet=True, on_row=kill))
+    assert killed
+    assert sorted(r["run_id"] for r in rows) == sorted(ref)
+    for r in rows:
+        assert r["status"] in ("ok", "worker_lost")
+        if r["status"] == "ok":  # a retried run gives the same row
+            assert r == ref[r["run_id"]]
+    client.wait_for_workers(2, timeout=60)  # the nanny restarted it
+
+
+def test_failed_run_is_a_row_not_an_abort(tmp_path, client):
+    """A push of 0.5 N diverges (the arm is driven through the stretched elbow); the sweep
+    records it and the other run succeeds."""
+    text = GRID.replace("stop_time = 3.0", "stop_time = 5.5").replace(
+        '"plant.m[9]" = { relative_values = [-0.1, 0.15] }',
+        '"disturbance.F_x[1]" = { values = [0.1, 0.5] }\n"disturbance.t_start[1]" = { values = [5.0] }')
+    spec = _spec(tmp_path, text)
+    rows = read_results(run_sweep(spec, tmp_path / "f", client=client, quiet=True)).to_pylist()
+    by = {(r["variant"], r["param:disturbance.F_x[1]"]): r for r in rows}
+    assert by[("sim", 0.1)]["status"] == "ok" and by[("sim", 0.1)]["success"]
+    bad = by[("sim", 0.5)]
+    assert bad["status"] == "diverged" and not bad["success"]
+    assert "non-finite" in bad["error"] or "not finite" in bad["error"]
+    assert 5.0 < bad["fail_time_s"] < 5.5
+    assert bad["min_elbow_deg"] < 5.0  # through the singularity q4 = 0 (r0 has q4 = 60 deg)
+
+
+def test_dead_scheduler_is_a_clear_error():
+    from cosim.sweep.runner import connect
+
+    with pytest.raises(SchedulerError, match=r"no Dask scheduler answers at tcp://127.0.0.1:9 "
+                                             r"within 2 s"):
+        connect("tcp://127.0.0.1:9", None, connect_timeout=2.0)
+
+
+BAD = [
+    ('"plant.m[9]" = { distribution = "uniform", low = -0.1, high = 0.3 }',
+     'parameters."plant.m[9]"', "non-physical"),
+    ('"plant.I[9,2]" = { distribution = "normal", std = 0.001 }',
+     'parameters."plant.I[9,2]"', "clip"),
+    ('"plnt.m[9]" = { distribution = "uniform", relative = 0.1 }',
+     'parameters."plnt.m[9]"', 'did you mean "plant"'),
+    ('"plant.mass[9]" = { distribution = "uniform", relative = 0.1 }',
+     'parameters."plant.mass[9]"', "unknown parameter"),
+    ('"plant.m[9]" = { distribution = "gaussian", std = 0.01 }',
+     'parameters."plant.m[9]".distribution', "unknown distribution"),
+    ('"plant.m[9]" = { distribution = "uniform", relativ = 0.1 }',
+     'parameters."plant.m[9]".relativ', 'did you mean "relative"'),
+    # the rod's moments are at the edge of the triangle inequality: +-20 % on Ixx alone
+    # breaks Ixx <= Iyy + Izz (the plant would return fmi2Error at t = 0)
+    ('"plant.I[9,1]" = { distribution = "uniform", relative = 0.2 }',
+     'parameters."plant.I[9,1]"', "triangle inequality"),
+]
+
+
+@pytest.mark.parametrize("line,key,text", BAD)
+def test_bad_spec_rejected_naming_file_and_key(tmp_path, line, key, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(MC.replace('"plant.m[9]" = { distribution = "uniform", relative = 0.2 }', line))
+    with pytest.raises(SweepError) as ei:
+        load_spec(p)
+    assert ei.value.file == str(p) and ei.value.key == key, str(ei.value)
+    assert text in str(ei.value)
+
+
+def test_common_factor_keeps_inertia_physical(tmp_path):
+    """One common factor for I[9,1..3] keeps the triangle inequality: accepted, and every
+    sample is the FMU default times one factor within +-20 %."""
+    p = tmp_path / "ok.toml"
+    p.write_text(MC.replace('"plant.m[9]" = { distribution = "uniform", relative = 0.2 }',
+                            '"plant.I[9,1..3]" = { distribution = "uniform", relative = 0.2, '
+                            'common = true }'))
+    spec = load_spec(p)
+    dflt = [0.001288884845, 0.001216719951, 8.0024782e-05]  # Table A.2 via the FMU
+    for smp in spec.samples():
+        f = [x / d for x, d in zip(smp["plant.I[9,1..3]"], dflt)]
+        assert 0.8 <= f[0] <= 1.2 and f[1] == pytest.approx(f[0], rel=1e-12) \
+            and f[2] == pytest.approx(f[0], rel=1e-12)
+
+
+def test_bad_variant_rejected(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(GRID.replace('"cascade.use_coriolis" = 0.0', '"cascade.use_coriolls" = 0.0'))
+    with pytest.raises(SweepError) as ei:
+        load_spec(p)
+    assert ei.value.key.startswith("variants[2]") and "use_coriolis" in str(ei.value)
+    p.write_text(GRID.replace('"cascade.use_coriolis" = 0.0', '"plant.m[9]" = -1.0'))
+    with pytest.raises(SweepError, match="mass must be positive"):
+        load_spec(p)
+
+
+def test_shipped_specs_load():
+    from cosim.sweep import shipped_specs
+
+    names = {p.stem: len(load_spec(p).expand()) for p in shipped_specs()}
+    assert names == {"controller-variants": 40, "disturbance-rejection": 108,
+                     "swingup-robustness": 300}
+
+
+def test_readme_table_is_generated_from_committed_results():
+    from cosim.sweep.command import README_BEGIN, README_END, readme_table
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0]
+    assert section.strip() == readme_table().strip()
+    assert re.search(r"\| disturbance-rejection \| rigid, simulation gains \|", section)
