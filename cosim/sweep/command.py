@@ -96,6 +96,27 @@ def main(args) -> int:
         return 2
     from ..resolve import BUILD_HINT
 
+    client = None
+    if args.scheduler and specs and not args.check:  # fail fast: before checks and the build
+        from .runner import connect
+
+        try:
+            client, _ = connect(args.scheduler, None)
+        except SchedulerError as e:
+            print(f"cosim sweep: {e}", file=sys.stderr)
+            return 2
+    try:
+        return _main(args, specs, quiet, client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _main(args, specs, quiet, client) -> int:
+    from ..resolve import BUILD_HINT
+    from ..scenario import ScenarioError
+    from . import SchedulerError, SweepInterrupted, load_spec, sweep
+
     built = False
     while True:
         try:
@@ -129,7 +150,7 @@ def main(args) -> int:
     for sp in loaded:
         out = args.out if args.out and len(loaded) == 1 else None
         try:
-            summary = sweep(sp, out, scheduler=args.scheduler, n_workers=args.workers,
+            summary = sweep(sp, out, scheduler=args.scheduler, n_workers=args.workers, client=client,
                             resume=args.resume or args.all_shipped, overwrite=args.overwrite,
                             quiet=quiet, plots=not args.no_plots)
         except SchedulerError as e:

@@ -44,7 +44,7 @@ def default_out_dir(spec: SweepSpec, root: str | Path = "results/sweeps") -> Pat
     return Path(root) / spec.name
 
 
-def connect(scheduler: str | None, n_workers: int | None, connect_timeout: float = 5.0):
+def connect(scheduler: str | None, n_workers: int | None, connect_timeout: float = 3.0):
     """(client, cluster or None)."""
     from distributed import Client, LocalCluster
 
@@ -83,7 +83,7 @@ def _lost_row(task: dict, e: BaseException) -> dict:
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path | None = None, *, scheduler: str | None = None,
               n_workers: int | None = None, resume: bool = False, overwrite: bool = False,
-              quiet: bool = False, client=None, connect_timeout: float = 5.0,
+              quiet: bool = False, client=None, connect_timeout: float = 3.0,
               on_row=None) -> Path:
     """Run every run of ``spec`` not yet in ``out_dir``; returns the results folder.
 

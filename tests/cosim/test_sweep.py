@@ -117,6 +117,10 @@ def test_same_seed_same_table_and_resume(tmp_path, client):
     a = _rows(run_sweep(spec, tmp_path / "a", client=client, quiet=True))
     b = _rows(run_sweep(spec, tmp_path / "b", client=client, quiet=True))
     assert a == b and len(a) == 6
+    # the same through --scheduler ADDRESS (an existing cluster: here the fixture's)
+    addr = client.scheduler.address
+    e = _rows(run_sweep(spec, tmp_path / "e", scheduler=addr, quiet=True))
+    assert e == a
     assert len({r["param:plant.m[9]"] for r in a}) == 6  # six different draws
     # a different seed gives different draws
     other = _spec(tmp_path, MC.replace("seed = 4", "seed = 5"), "other.toml")
