@@ -328,6 +328,19 @@ def _axis(c: _Check, ref: str, raw: Any, design: str, resolved: ResolvedScenario
         return c.numbers(v, vkey, k, f"an array of {k} numbers (one per {ref} entry)")
 
     grid_keys = [g for g in ("values", "relative_values", "linspace") if g in raw]
+    if raw.get("distribution") == "choice":  # = values in a Monte-Carlo design
+        if design == "grid":
+            raise c.err(key + ".distribution", "a distribution in a grid design",
+                        "values, relative_values or linspace (or design = \"monte-carlo\")")
+        extra = set(raw) - {"distribution", "values"}
+        if extra:
+            k0 = sorted(extra)[0]
+            raise c.err(f"{key}.{k0}", "not a setting of the choice distribution",
+                        "distribution, values")
+        if "values" not in raw:
+            raise c.err(key + ".values", "missing", "values = [...] for a choice")
+        raw = {"values": raw["values"]}
+        grid_keys = ["values"]
     if len(grid_keys) > 1 or (grid_keys and "distribution" in raw):
         raise c.err(key, "give one of values, relative_values, linspace or distribution",
                     "exactly one way to choose the values")

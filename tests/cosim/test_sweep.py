@@ -47,6 +47,7 @@ seed = 4
 "plant.m[9]" = {{ distribution = "uniform", relative = 0.2 }}
 "sensors.q_offset[1..2]" = {{ distribution = "normal", mean = 0.0, std = 0.001 }}
 "plant.I[9,3]" = {{ distribution = "log-uniform", low = 8.0e-5, high = 1.0e-4 }}
+"disturbance.F_x[1]" = {{ distribution = "choice", values = [0.1, 0.2] }}
 """
 
 
@@ -146,7 +147,9 @@ def test_same_seed_same_table_and_resume(tmp_path, client):
 
 
 def test_killed_worker_sweep_finishes(tmp_path, client):
-    spec = _spec(tmp_path, MC.replace("runs = 6", "runs = 8"))
+    # 10 runs of 3 s: each worker has runs queued, so the kill lands in the middle of one
+    spec = _spec(tmp_path, MC.replace("runs = 6", "runs = 10").replace("stop_time = 1.0",
+                                                                      "stop_time = 3.0"))
     ref = {r["run_id"]: r for r in _rows(run_sweep(spec, tmp_path / "ref", client=client,
                                                    quiet=True))}
     killed = []
@@ -156,8 +159,12 @@ def test_killed_worker_sweep_finishes(tmp_path, client):
             killed.append(row["worker_pid"])
             os.kill(row["worker_pid"], signal.SIGKILL)
 
-    rows = _rows(run_sweep(spec, tmp_path / "k", client=client, quiet=True, on_row=kill))
+    after = []
+    rows = _rows(run_sweep(spec, tmp_path / "k", client=client, quiet=True,
+                           on_row=lambda r: (after.append(r["worker_pid"]) if killed else None,
+                                             kill(r))))
     assert killed
+    assert killed[0] not in after[1:]  # nothing finished on the killed process afterwards
     assert sorted(r["run_id"] for r in rows) == sorted(ref)
     for r in rows:
         assert r["status"] in ("ok", "worker_lost")
