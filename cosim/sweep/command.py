@@ -79,8 +79,7 @@ def _store(summary: dict) -> Path:
 
 
 def main(args) -> int:
-    from ..scenario import ScenarioError
-    from . import SchedulerError, SweepInterrupted, load_spec, shipped_specs, sweep
+    from . import SchedulerError, shipped_specs
 
     quiet = args.quiet or args.json
     if args.all_shipped:
@@ -94,7 +93,6 @@ def main(args) -> int:
               + ", ".join(p.stem for p in shipped_specs()) + "), --all-shipped or --readme",
               file=sys.stderr)
         return 2
-    from ..resolve import BUILD_HINT
 
     client = None
     if args.scheduler and specs and not args.check:  # fail fast: before checks and the build

@@ -190,6 +190,34 @@ def test_failed_run_is_a_row_not_an_abort(tmp_path, client):
     assert bad["min_elbow_deg"] < 5.0  # through the singularity q4 = 0 (r0 has q4 = 60 deg)
 
 
+def test_cli_json_summary(tmp_path, capsys):
+    """`cosim sweep SPEC --json`: one JSON object; 0.5 s runs end before the switch, so no
+    run succeeds and the 95 % Wilson interval of 0 / 2 is [0, z^2 / (n + z^2)] = [0, 0.6576]."""
+    from cosim.cli import main
+
+    p = tmp_path / "j.toml"
+    p.write_text(MC.replace("runs = 6", "runs = 2").replace("stop_time = 1.0", "stop_time = 0.5"))
+    rc = main(["sweep", str(p), "--json", "--workers", "1", "--out", str(tmp_path / "j"),
+               "--no-plots"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["runs"] == 2 and out["failed"] == 0 and out["successes"] == 0
+    assert Path(out["results"]).is_file() and pq.read_table(out["results"]).num_rows == 2
+    (v,) = out["variants"]
+    assert v["name"] == "base" and v["runs"] == 2 and v["success_rate"] == 0.0
+    assert v["success_ci95"] == pytest.approx([0.0, 1.959964 ** 2 / (2 + 1.959964 ** 2)], abs=1e-6)
+
+
+def test_wilson_interval_reference_values():
+    from cosim.sweep.summary import wilson
+
+    # Wilson (1927) / Newcombe (1998) table: 5/10 -> 0.2366-0.7634, 0/10 -> 0-0.2775,
+    # 81/263 -> 0.2553-0.3662
+    assert wilson(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson(81, 263) == pytest.approx((0.2553, 0.3662), abs=1e-4)
+
+
 def test_dead_scheduler_is_a_clear_error():
     from cosim.sweep.runner import connect
 
