@@ -70,10 +70,16 @@ def main() -> None:
         out[f"runs_per_s_{n}_worker{'s' if n > 1 else ''}"] = round(len(rows) / el, 3)
         out[f"seconds_{n}_worker{'s' if n > 1 else ''}"] = round(el, 2)
         out[f"ok_rows_{n}"] = ok
+        cpu = sum(r["cpu_seconds"] for r in rows) / len(rows)
+        out[f"worker_cpu_seconds_per_run_{n}"] = round(cpu, 4)
     r1, r2 = out["runs_per_s_1_worker"], out["runs_per_s_2_workers"]
     out["scaling_efficiency"] = round(r2 / (2 * r1), 3)
     out["projected_seconds_1000_runs_2_workers"] = round(1000 / r2, 1)
     out["ratio_1_worker_vs_in_process_reference"] = round(r1 / ref_rps, 3)
+    # what 1000 runs cost on 2 unshared cores: the workers' CPU time per run (not inflated by
+    # other processes on a shared machine) / 2 workers; the driver's own work not included
+    cpu2 = out["worker_cpu_seconds_per_run_2"]
+    out["projected_seconds_1000_runs_2_idle_cores"] = round(1000 * cpu2 / 2, 1)
     out["goal_1000_runs_under_120_s"] = 1000 / r2 < 120
     out["goal_efficiency_85_percent"] = out["scaling_efficiency"] >= 0.85
     out["loadavg_before"] = [round(x, 2) for x in load0]

@@ -9,7 +9,8 @@ A resumed sweep reads the run ids of the parts and runs only the others.
 Columns: ``run_id``, ``variant``, ``variant_index``, ``sample``, ``seed``, one column per
 swept parameter (``param:<fmu>.<name>``, a float or a list of floats for a vector axis),
 ``status`` (ok, diverged, fmu_error, error, worker_lost), ``success``, ``error``,
-``fail_time_s``, ``worker_pid``, ``run_seconds``, ``min_elbow_deg`` (min |q4|: distance to the
+``fail_time_s``, ``worker_pid``, ``run_seconds``, ``cpu_seconds`` (the worker's CPU time for
+the run), ``min_elbow_deg`` (min |q4|: distance to the
 stretched-elbow singularity), then every metric of
 :data:`cosim.metrics.KEYS` (per-axis metrics as lists; ``limit_violations`` and ``notes``
 as JSON text).
@@ -36,7 +37,7 @@ LIST_METRICS = {
 JSON_METRICS = {"limit_violations", "notes"}
 STRING_METRICS = {"scenario", "coupling"}
 # columns that differ between two runs of the same sweep (timing, process): not compared
-VOLATILE = {"worker_pid", "run_seconds", "wall_seconds", "real_time_factor"}
+VOLATILE = {"worker_pid", "run_seconds", "cpu_seconds", "wall_seconds", "real_time_factor"}
 
 
 def schema(axes) -> pa.Schema:
@@ -49,7 +50,7 @@ def schema(axes) -> pa.Schema:
     fields += [pa.field("status", pa.string()), pa.field("success", pa.bool_()),
                pa.field("error", pa.string()), pa.field("fail_time_s", pa.float64()),
                pa.field("worker_pid", pa.int64()), pa.field("run_seconds", pa.float64()),
-               pa.field("min_elbow_deg", pa.float64())]
+               pa.field("cpu_seconds", pa.float64()), pa.field("min_elbow_deg", pa.float64())]
     for k in KEYS:
         if k in LIST_METRICS:
             t = pa.list_(pa.float64())
@@ -69,7 +70,7 @@ def flat_row(row: dict) -> dict:
     """A worker's row (params nested, metrics as computed) -> the table's columns."""
     out = {k: row.get(k) for k in ("run_id", "variant", "variant_index", "sample", "seed",
                                    "status", "success", "error", "fail_time_s", "worker_pid",
-                                   "run_seconds", "min_elbow_deg")}
+                                   "run_seconds", "cpu_seconds", "min_elbow_deg")}
     for ref, v in (row.get("params") or {}).items():
         out[f"param:{ref}"] = v
     for k in KEYS:

@@ -121,7 +121,7 @@ def min_elbow_deg(res, s: Scenario) -> float | None:
 
 def run_task(task: dict) -> dict:
     """A Dask task: one run of the sweep -> one row (see :mod:`cosim.sweep.table`)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = {"run_id": task["run_id"], "variant": task["variant"],
            "variant_index": task["variant_index"], "sample": task["sample"],
            "seed": task["seed"], "params": task["params"], "worker_pid": os.getpid()}
@@ -132,6 +132,7 @@ def run_task(task: dict) -> dict:
         row.update({"status": "error", "fail_time_s": None,
                     "error": "".join(traceback.format_exception_only(e)).strip()[:500]})
     row["run_seconds"] = time.perf_counter() - t0
+    row["cpu_seconds"] = time.process_time() - c0  # this process's CPU: unaffected by sharing
     return row
 
 
