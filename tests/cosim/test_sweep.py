@@ -298,3 +298,30 @@ def test_readme_table_is_generated_from_committed_results():
     section = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0]
     assert section.strip() == readme_table().strip()
     assert re.search(r"\| disturbance-rejection \| rigid, simulation gains \|", section)
+
+
+def test_near_singularity_and_the_robust_variant(tmp_path, client):
+    """0.15 N for 50 ms along +x0 at 5 s drives the thesis cascade through the stretched elbow
+    (q4 = 0; 60 deg at r0) into divergence; the singularity-robust inverse with the retreated
+    r0 (docs/sweeps.md) survives it."""
+    spec = _spec(tmp_path, f"""
+name = "t-sing"
+base = "thesis-stabilization"
+stop_time = 6.5
+fmu_dir = "{FMUS}"
+[parameters]
+"disturbance.F_x[1]" = {{ values = [0.15] }}
+[[variants]]
+name = "thesis"
+[[variants]]
+name = "robust"
+parameters = {{ "cascade.sr_lambda_max" = 0.1, "cascade.q_r0[4]" = 1.35 }}
+[success]
+within_limits = false
+""")
+    rows = {r["variant"]: r for r in
+            read_results(run_sweep(spec, tmp_path / "s", client=client, quiet=True)).to_pylist()}
+    th, rb = rows["thesis"], rows["robust"]
+    assert th["status"] == "diverged" and 5.0 < th["fail_time_s"] < 6.0
+    assert th["min_elbow_deg"] < 2.5
+    assert rb["status"] == "ok" and rb["success"] and rb["min_elbow_deg"] > 15.0
