@@ -26,6 +26,9 @@ once on first use): the same compiled call lists, bus and recording buffers, abo
 communication steps per Python call, with progress and errors handled here between chunks.
 The generated Python functions stay as the reference and the fallback (no C compiler, or
 ``Master(fast=False)``, or ``COSIM_FAST=0``); both record bit-identical results.
+
+``Master.run(pool=InstancePool())`` keeps the FMU instances for the next run (``cosim sweep``):
+each FMU is extracted, loaded and instantiated once, later runs start from fmi2Reset.
 """
 
 from __future__ import annotations
