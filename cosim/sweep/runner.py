@@ -59,7 +59,10 @@ def connect(scheduler: str | None, n_workers: int | None, connect_timeout: float
         return client, None
     n = n_workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR)
+                           dashboard_address=":0",
+                           # the sweep reports failures as rows; Dask's own tracebacks (a
+                           # worker lost, a stream closed at Ctrl-C) would only be noise
+                           silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
@@ -157,6 +160,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path | None = None, *, scheduler: 
         except KeyboardInterrupt:
             table.flush()
             progress.close()
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet shutdown
             for f in futures:
                 f.cancel()
             raise SweepInterrupted(out, len(table.done_ids()), total) from None
