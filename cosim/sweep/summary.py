@@ -166,7 +166,10 @@ def write_plots(out_dir: Path, table: pa.Table, spec) -> list[Path]:
             ax.boxplot([d if d.size else [np.nan] for d in data])
             ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right", fontsize=7)
             ax.set_title(m, fontsize=8)
-            ax.set_yscale("symlog", linthresh=1e-3)
+            allv = np.concatenate([d for d in data if d.size]) if any(d.size for d in data) \
+                else np.array([])
+            if allv.size and allv.min() > 0 and allv.max() / allv.min() > 20:
+                ax.set_yscale("log")  # metrics spanning decades (errors of diverging runs)
         fig.tight_layout()
         files.append(_save(fig, out_dir / "metric_distributions.png"))
         plt.close(fig)
