@@ -9,6 +9,7 @@ import re
 import signal
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -325,3 +326,42 @@ within_limits = false
     assert th["status"] == "diverged" and 5.0 < th["fail_time_s"] < 6.0
     assert th["min_elbow_deg"] < 2.5
     assert rb["status"] == "ok" and rb["success"] and rb["min_elbow_deg"] > 15.0
+
+
+def test_pooled_instances_are_reused_and_reset_exactly():
+    """InstancePool: the second run reuses the same FMU instances (no extract, no
+    instantiate: fmi2Reset) and records bit for bit what a fresh master records."""
+    from dataclasses import replace
+
+    from cosim.master import InstancePool, Master
+    from cosim.scenario import load_scenario, resolve
+
+    s = load_scenario("thesis-stabilization")
+    res = resolve(replace(s, stop_time=0.5), fmu_dir=FMUS)
+    fresh = Master(res).run()
+    pool = InstancePool()
+    try:
+        first = Master(res).run(pool=pool)
+        comps = {k: i.comp for k, i in pool._insts.items()}
+        second = Master(res).run(pool=pool)
+        assert {k: i.comp for k, i in pool._insts.items()} == comps  # the same instances
+        assert len(pool._unzip) == len(set(res.fmu_paths.values()))  # extracted once each
+        for r in (first, second):
+            assert np.array_equal(r.values, fresh.values) and np.array_equal(r.time, fresh.time)
+    finally:
+        pool.close()
+
+
+def test_fmu_min_max_bounds_are_checked():
+    from types import SimpleNamespace
+
+    from cosim.sweep.spec import _Check, check_physical
+
+    var = SimpleNamespace(name="gain", min="0.5", max="2")
+    c = _Check("spec.toml")
+    check_physical(c, "parameters.k", "ctl", var, 0.5, 2.0)  # the bounds themselves are fine
+    with pytest.raises(SweepError, match=r"below the FMU's min = 0.5") as ei:
+        check_physical(c, "parameters.k", "ctl", var, 0.4, 1.0)
+    assert ei.value.file == "spec.toml" and ei.value.key == "parameters.k"
+    with pytest.raises(SweepError, match=r"above the FMU's max = 2"):
+        check_physical(c, "parameters.k", "ctl", var, 1.0, 2.5)
