@@ -21,6 +21,8 @@ import json
 import logging
 import os
 import shutil
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -58,11 +60,20 @@ def connect(scheduler: str | None, n_workers: int | None, connect_timeout: float
                                  "cluster") from None
         return client, None
     n = n_workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0",
-                           # the sweep reports failures as rows; Dask's own tracebacks (a
-                           # worker lost, a stream closed at Ctrl-C) would only be noise
-                           silence_logs=logging.CRITICAL)
+    # the worker processes start with SIGINT ignored (Python keeps an inherited SIG_IGN):
+    # Ctrl-C in a terminal reaches the whole process group, but only this process should
+    # stop (keeping every finished row) and then close the cluster
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0",
+                               # failures are rows; Dask's own tracebacks (a worker lost, a
+                               # stream closed at Ctrl-C) would only be noise
+                               silence_logs=logging.CRITICAL)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
     return Client(cluster), cluster
 
 
@@ -142,7 +153,10 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path | None = None, *, scheduler: 
             for fut in as_completed(futures):
                 task = by_key[fut.key]
                 if fut.status == "error":
-                    row = _lost_row(task, fut.exception())
+                    exc = fut.exception()
+                    if isinstance(exc, KeyboardInterrupt):  # Ctrl-C reached the worker too:
+                        raise KeyboardInterrupt             # not a failed run, run it again
+                    row = _lost_row(task, exc)
                 else:
                     row = fut.result()
                 fut.release()
