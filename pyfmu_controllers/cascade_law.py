@@ -41,7 +41,7 @@ from fmu_build.model.parameters import ParameterSet, load_parameter_set
 
 from . import cascade_design
 from . import weights as W
-from .laws import DiscreteLaw, Signals, nonnegative, prune_parameters, unit_interval
+from .laws import DiscreteLaw, Signals, nonnegative, positive, prune_parameters, unit_interval
 from .tvlqr_law import robot_gravity
 
 N_Q = 9
@@ -193,6 +193,7 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     checks = [nonnegative(B_t[i], f"B_tilde[{i + 1}]") for i in range(N_R)]
     checks += [unit_interval(s, n) for s, n in ((cC, "use_coriolis"), (cG, "robot_gravity_compensated"),
                                                 (cE, "use_elastic_mass"), (cD, "outer_uses_desired"))]
+    checks += [nonnegative(lam_max, "sr_lambda_max"), positive(mu0, "sr_mu0")]
     p_sym, p_vars, checks = prune_parameters(p, [y, xd_next], P, checks)
     return DiscreteLaw(
         name="Cascade", description=f"cascade stabilizer (thesis 4.2), {variant} defaults", Ts=Ts,

@@ -87,6 +87,8 @@ PHYSICAL = [
     (re.compile(r"(B_tilde|K_tau|D_tau|fv|fc|K0n?|K1n?)\[\d+\]\Z"), 0.0, False,
      "a gain, inertia or friction coefficient must be >= 0"),
     (re.compile(r"encoder_bits\Z"), 1.0, False, "an encoder has at least 1 bit"),
+    (re.compile(r"sr_mu0\Z"), 0.0, True, "the manipulability threshold must be positive"),
+    (re.compile(r"sr_lambda_max\Z"), 0.0, False, "a damping must be >= 0"),
 ]
 
 
