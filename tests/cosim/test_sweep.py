@@ -84,6 +84,10 @@ def test_rows_equal_single_cosim_runs(tmp_path, client):
     rows = read_results(out).to_pylist()
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
     base = (ROOT / "cosim/scenarios/thesis-stabilization.toml").read_text()
+    # the hand edits below need these lines of the scenario file once each
+    for anchor in ("stop_time = 10.0", 'file = "SphericalPendulumRobot.fmu"',
+                   'file = "CascadeStabilizer.fmu"'):
+        assert base.count(anchor) == 1, f"thesis-stabilization.toml changed: {anchor!r}"
     m9 = 0.186075  # Table A.2, the FMU default that relative_values scale
     for r in rows:
         # the same run as a scenario file, written by hand (not by the sweep's override code)
