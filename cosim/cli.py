@@ -96,6 +96,11 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--fmu-dir", default=None, help="FMU folder (default: the scenario's "
                    "fmu_dir; build/fmus is built if missing)")
     e.add_argument("--quiet", action="store_true", help="no progress output")
+
+    # --- cosim sweep (issue 9): parameter sweeps and variant comparisons on Dask
+    sw = sub.add_parser("sweep", help="run a parameter sweep (grid or Monte-Carlo) x variants on Dask")
+    from .sweep.command import add_arguments as _sweep_arguments
+    _sweep_arguments(sw)
     return p
 
 
@@ -173,6 +178,9 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "export":
         from .commands import export
         return export(args)
+    if args.command == "sweep":
+        from .sweep.command import main as sweep_main
+        return sweep_main(args)
     if args.command == "validate":
         from .commands import validate
         return validate(args.fmus)
