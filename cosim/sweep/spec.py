@@ -77,7 +77,8 @@ SUMMARY_KEYS = {
     "plot": "an array of 1 or 2 swept parameters: success over them (curve or heat map)",
 }
 
-# physical range of parameters by name (the FMUs declare no min/max): (regex, low, strict, why)
+# physical range of parameters by name, checked before the FMU's own min/max (which says
+# less about why): (regex, low, strict, why)
 PHYSICAL = [
     (re.compile(r"m\[\d+\]\Z"), 0.0, True, "a mass must be positive"),
     (re.compile(r"I\[\d+,[123]\]\Z"), 0.0, True, "a principal moment of inertia must be positive"),
@@ -299,18 +300,21 @@ def _default(var) -> float:
 
 def check_physical(c: _Check, key: str, fmu: str, var, lo: float, hi: float) -> None:
     """Reject a range [lo, hi] of a parameter outside its FMU min/max or physical range."""
-    vmin = getattr(var, "min", None)
-    vmax = getattr(var, "max", None)
-    if vmin is not None and lo < float(vmin):
-        raise c.err(key, f"{fmu}.{var.name} reaches {lo:g}, below the FMU's min = {vmin}",
-                    f"values >= {vmin}")
-    if vmax is not None and hi > float(vmax):
-        raise c.err(key, f"{fmu}.{var.name} reaches {hi:g}, above the FMU's max = {vmax}",
-                    f"values <= {vmax}")
+    # the physical reason first (it says why), then the FMU's declared range
     for rx, low, strict, why in PHYSICAL:
         if rx.match(var.name) and (lo <= low if strict else lo < low):
             raise c.err(key, f"{fmu}.{var.name} reaches {lo:g}: non-physical ({why})",
                         f"values {'>' if strict else '>='} {low:g}")
+    vmin = getattr(var, "min", None)
+    vmax = getattr(var, "max", None)
+    if vmin is not None and lo < float(vmin):
+        positive = float(vmin) == 5e-324  # the FMUs' way of declaring "> 0"
+        raise c.err(key, f"{fmu}.{var.name} reaches {lo:g}, below the FMU's min = {vmin}"
+                    + (" (the FMU declares it positive)" if positive else ""),
+                    "values > 0" if positive else f"values >= {vmin}")
+    if vmax is not None and hi > float(vmax):
+        raise c.err(key, f"{fmu}.{var.name} reaches {hi:g}, above the FMU's max = {vmax}",
+                    f"values <= {vmax}")
 
 
 def _axis(c: _Check, ref: str, raw: Any, design: str, resolved: ResolvedScenario) -> Axis:

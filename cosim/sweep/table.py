@@ -32,12 +32,13 @@ LIST_METRICS = {
     "swingup_max_joint_error_deg", "swingup_max_velocity_error_deg_s",
     "swingup_max_feedback_torque_per_axis_nm", "max_pendulum_deflection_deg",
     "max_robot_deflection_deg", "cartesian_max_position_error_per_axis_mm",
-    "cartesian_max_velocity_error_per_axis_mm_s",
+    "cartesian_max_velocity_error_per_axis_mm_s", "limit_cycle_amplitude_deg",
 }
 JSON_METRICS = {"limit_violations", "notes"}
 STRING_METRICS = {"scenario", "coupling"}
 # columns that differ between two runs of the same sweep (timing, process): not compared
-VOLATILE = {"worker_pid", "run_seconds", "cpu_seconds", "wall_seconds", "real_time_factor"}
+VOLATILE = {"worker_pid", "run_seconds", "cpu_seconds", "wall_seconds", "real_time_factor",
+            "init_seconds", "loop_seconds", "us_per_step"}
 
 
 def schema(axes) -> pa.Schema:

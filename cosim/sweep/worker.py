@@ -94,12 +94,16 @@ def simulate_row(resolved_variant: ResolvedScenario, params: dict[str, Any],
         if part is not None and part.time.size:
             m = compute_metrics(part.as_dict(), part.time, s.metrics, s.limits,
                                 scenario=s.name, coupling=master.coupling,
-                                wall_seconds=part.wall_seconds, steps=part.steps)
+                                loop_seconds=part.loop_seconds, init_seconds=part.init_seconds,
+                                steps=part.steps)
+            m.pop("definitions", None)  # the same for every row: in summary.json instead
         out.update(m)
         out["min_elbow_deg"] = min_elbow_deg(part, s)
         return out
     m = compute_metrics(res.as_dict(), res.time, s.metrics, s.limits, scenario=s.name,
-                        coupling=master.coupling, wall_seconds=res.wall_seconds, steps=res.steps)
+                        coupling=master.coupling, loop_seconds=res.loop_seconds,
+                        init_seconds=res.init_seconds, steps=res.steps)
+    m.pop("definitions", None)  # the same for every row: in summary.json instead
     out.update(m)
     out["min_elbow_deg"] = min_elbow_deg(res, s)
     return out

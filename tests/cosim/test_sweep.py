@@ -83,27 +83,22 @@ def test_rows_equal_single_cosim_runs(tmp_path, client):
     out = run_sweep(spec, tmp_path / "out", client=client, quiet=True)
     rows = read_results(out).to_pylist()
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
-    base = (ROOT / "cosim/scenarios/thesis-stabilization.toml").read_text()
-    # the hand edits below need these lines of the scenario file once each
-    for anchor in ("stop_time = 10.0", 'file = "SphericalPendulumRobot.fmu"',
-                   'file = "CascadeStabilizer.fmu"'):
-        assert base.count(anchor) == 1, f"thesis-stabilization.toml changed: {anchor!r}"
     m9 = 0.186075  # Table A.2, the FMU default that relative_values scale
     for r in rows:
-        # the same run as a scenario file, written by hand (not by the sweep's override code)
-        text = base.replace("stop_time = 10.0", "stop_time = 3.5").replace(
-            'file = "SphericalPendulumRobot.fmu"',
-            f'file = "SphericalPendulumRobot.fmu"\nparameters = {{ "m[9]" = {r["param:plant.m[9]"]!r} }}')
+        # the same run as a scenario file, written by hand (not by the sweep's override code):
+        # thesis-stabilization plus the row's parameters
+        text = ('extends = "thesis-stabilization"\nname = "thesis-stabilization"\n'
+                'stop_time = 3.5\n\n[fmus.plant]\n'
+                f'parameters = {{ "m[9]" = {r["param:plant.m[9]"]!r} }}\n')
         if r["variant"] == "no-coriolis":
-            text = text.replace('file = "CascadeStabilizer.fmu"',
-                                'file = "CascadeStabilizer.fmu"\nparameters = { use_coriolis = 0.0 }')
+            text += "\n[fmus.cascade]\nparameters = { use_coriolis = 0.0 }\n"
         f = tmp_path / f"run{r['run_id'].replace(':', '_')}.toml"
         f.write_text(text)
         single = run_scenario(f, out_dir=tmp_path / f"single{f.stem}", quiet=True, plots=False,
                               fmu_dir=FMUS).metrics
         compared = 0
         for k, v in single.items():
-            if k in VOLATILE or k in ("init_seconds", "loop_seconds", "us_per_step"):
+            if k in VOLATILE or k == "definitions":  # definitions: summary.json, not per row
                 continue
             got = r[k]
             if k in ("limit_violations", "notes"):
