@@ -232,15 +232,10 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    int i;
     BEGIN(fmi2ExitInitializationMode, M_INIT, ANY_TYPE)
     if (rt_check_parameters(S) != RT_OK) return fail(S);
     S->x0_pending = 1;
-    if (rt_ensure_x0(S) != RT_OK) return fail(S);
-    for (i = 0; i < S->m->nx; i++)
-        if (!isfinite(S->x[i]))
-            return ERR(S, "initial value of state %s is not finite (value = %g)",
-                       S->m->names[1 + i], S->x[i]);
+    if (rt_ensure_x0(S) != RT_OK) return fail(S); /* also checks that x0 is finite */
     return set_mode(S, S->is_cs ? M_STEP_COMPLETE : M_EVENT);
 }
 
@@ -257,10 +252,18 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* ---------------------------------------------------------------- get / set */
 
+/* A runtime status as the FMI 2.0 status: RT_DISCARD (a non-finite result in Model Exchange)
+ * leaves the instance usable, anything else but RT_OK moves it to the error state. */
+static fmi2Status status_of(rt_instance* S, int status) {
+    if (status == RT_OK) return fmi2OK;
+    if (status == RT_DISCARD) return fmi2Discard;
+    return fail(S);
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     size_t k;
-    int i;
+    int i, st;
     BEGIN(fmi2GetReal, READABLE, ANY_TYPE)
     if (nvr == 0) return fmi2OK;
     NOT_NULL(vr, "fmi2GetReal")
@@ -268,7 +271,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     for (k = 0; k < nvr; k++) {
         if (rt_classify(S->m, vr[k], &i) == V_UNKNOWN)
             return ERR(S, "fmi2GetReal: unknown value reference %u", (unsigned)vr[k]);
-        if (rt_get_real(S, vr[k], &value[k]) != RT_OK) return fail(S);
+        st = rt_get_real(S, vr[k], &value[k]);
+        if (st != RT_OK) return status_of(S, st);
     }
     return fmi2OK;
 }
@@ -296,6 +300,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
             return ERR(S, "fmi2SetReal: parameter %s (vr %u) is fixed and cannot be set in %s",
                        name, (unsigned)vr[k], rt_mode_name(S->mode));
+        if (kind == V_STEP && rt_check_step(S, value[k]) != RT_OK) return fail(S);
     }
     for (k = 0; k < nvr; k++) {
         switch (rt_classify(S->m, vr[k], &i)) {
@@ -353,16 +358,24 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---------------------------------------------------------------- FMU state */
 
+/* FMU states are the instance's own allocations (freed with it); any other pointer is refused
+ * without being read. */
+#define OWNED_STATE(P, F)                                                                  \
+    if (!rt_state_owned(S, (P)))                                                           \
+        return ERR(S, "%s: the FMU state %p was not created by this instance (or was freed)", \
+                   F, (const void*)(P));
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
     void* buf;
     BEGIN(fmi2GetFMUstate, ALIVE, ANY_TYPE)
     NOT_NULL(FMUstate, "fmi2GetFMUstate")
     buf = *FMUstate;
     if (buf) {
+        OWNED_STATE(buf, "fmi2GetFMUstate")
         if (rt_state_check(S, buf, rt_state_size(S)) != RT_OK)
             return ERR(S, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
     } else {
-        buf = S->alloc(S, 1, rt_state_size(S));
+        buf = rt_state_alloc(S);
         if (!buf) return ERR(S, "fmi2GetFMUstate: out of memory");
     }
     rt_state_write(S, buf);
@@ -373,6 +386,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     BEGIN(fmi2SetFMUstate, ALIVE, ANY_TYPE)
     NOT_NULL(FMUstate, "fmi2SetFMUstate")
+    OWNED_STATE(FMUstate, "fmi2SetFMUstate")
     if (rt_state_check(S, FMUstate, rt_state_size(S)) != RT_OK) return fail(S);
     rt_state_read(S, FMUstate);
     return fmi2OK;
@@ -381,7 +395,9 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
     BEGIN(fmi2FreeFMUstate, ALIVE, ANY_TYPE)
     NOT_NULL(FMUstate, "fmi2FreeFMUstate")
-    if (*FMUstate) S->dealloc(S, *FMUstate);
+    if (!*FMUstate) return fmi2OK; /* the standard: a null pointer is ignored */
+    OWNED_STATE(*FMUstate, "fmi2FreeFMUstate")
+    rt_state_free(S, *FMUstate);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -390,6 +406,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     BEGIN(fmi2SerializedFMUstateSize, ALIVE, ANY_TYPE)
     NOT_NULL(FMUstate, "fmi2SerializedFMUstateSize")
     NOT_NULL(size, "fmi2SerializedFMUstateSize")
+    OWNED_STATE(FMUstate, "fmi2SerializedFMUstateSize")
     *size = rt_state_size(S);
     return fmi2OK;
 }
@@ -402,6 +419,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
     if (size < rt_state_size(S))
         return ERR(S, "fmi2SerializeFMUstate: buffer of %lu bytes is too small, need %lu",
                    (unsigned long)size, (unsigned long)rt_state_size(S));
+    OWNED_STATE(FMUstate, "fmi2SerializeFMUstate")
     if (rt_state_check(S, FMUstate, rt_state_size(S)) != RT_OK) return fail(S);
     memcpy(serializedState, FMUstate, rt_state_size(S));
     return fmi2OK;
@@ -416,10 +434,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     if (rt_state_check(S, serializedState, size) != RT_OK) return fail(S);
     buf = *FMUstate;
     if (buf) {
-        if (rt_state_check(S, buf, rt_state_size(S)) != RT_OK)
-            return ERR(S, "fmi2DeSerializeFMUstate: *FMUstate is not a state of this FMU");
+        OWNED_STATE(buf, "fmi2DeSerializeFMUstate")
     } else {
-        buf = S->alloc(S, 1, rt_state_size(S));
+        buf = rt_state_alloc(S);
         if (!buf) return ERR(S, "fmi2DeSerializeFMUstate: out of memory");
     }
     memcpy(buf, serializedState, rt_state_size(S));
@@ -472,6 +489,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     for (k = 0; k < nUnknown; k++) {
         rt_var_kind kind = rt_classify(S->m, vUnknown_ref[k], &i);
         dvUnknown[k] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
+        if (!isfinite(dvUnknown[k])) /* FMI 2.0 allows no fmi2Discard here */
+            return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
+                       rt_var_name(S->m, vUnknown_ref[k]), dvUnknown[k]);
     }
     return fmi2OK;
 }
@@ -547,9 +567,11 @@ static fmi2Status check_n(rt_instance* S, const char* f, const void* p, size_t n
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    int st;
     BEGIN(fmi2GetDerivatives, ME_READABLE, ME_ONLY)
     if (check_n(S, "fmi2GetDerivatives", derivatives, nx, (size_t)S->m->nx, "nx")) return fmi2Error;
-    if (rt_derivatives(S) != RT_OK) return fail(S);
+    st = rt_derivatives(S);
+    if (st != RT_OK) return status_of(S, st);
     if (nx) memcpy(derivatives, S->xdot, nx * sizeof(double));
     return fmi2OK;
 }

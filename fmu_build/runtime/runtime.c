@@ -101,6 +101,7 @@ static void work_max(const rt_function* f, rt_int* a, rt_int* r, rt_int* i, rt_i
 }
 
 static int load_data(rt_instance* S, const char* resource_location);
+static void free_states(rt_instance* S);
 
 int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     const rt_model* m = S->m;
@@ -124,6 +125,7 @@ int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     S->k3 = zalloc(S, nx, sizeof(double), &f);
     S->k4 = zalloc(S, nx, sizeof(double), &f);
     S->xt = zalloc(S, nx, sizeof(double), &f);
+    S->x_good = zalloc(S, nx, sizeof(double), &f);
     S->dx = zalloc(S, nx, sizeof(double), &f);
     S->du = zalloc(S, nu, sizeof(double), &f);
     S->ddx = zalloc(S, nx, sizeof(double), &f);
@@ -144,8 +146,10 @@ void rt_free_arrays(rt_instance* S) {
                      (void**)&S->y, (void**)&S->c, (void**)&S->k1, (void**)&S->k2,
                      (void**)&S->k3, (void**)&S->k4, (void**)&S->xt, (void**)&S->dx,
                      (void**)&S->du, (void**)&S->ddx, (void**)&S->ddy, (void**)&S->arg,
-                     (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data};
+                     (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data,
+                     (void**)&S->x_good};
     size_t i;
+    free_states(S); /* FMI: FreeInstance frees all memory the instance's functions allocated */
     for (i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) {
         if (*ptrs[i]) S->dealloc(S, *ptrs[i]);
         *ptrs[i] = NULL;
@@ -297,7 +301,8 @@ static const double* data_at(const rt_instance* S, double t) {
     if (m->data_row <= 0) return S->data;
     rows = m->n_data / m->data_row;
     r = floor(t / S->h + 0.5);
-    k = r < 0.0 ? 0 : r >= (double)rows ? rows - 1 : (long long)r;
+    /* clamp in double first: only a value inside [0, rows) is converted (NaN gives row 0) */
+    k = r > 0.0 ? (r < (double)rows ? (long long)r : rows - 1) : 0;
     return S->data + k * m->data_row;
 }
 
@@ -325,10 +330,18 @@ void rt_invalidate(rt_instance* S) {
 int rt_ensure_x0(rt_instance* S) {
     const double* in[1];
     double* out[1];
+    int i;
     if (!S->x0_pending) return RT_OK;
     in[0] = S->p;
     out[0] = S->x;
     if (call(S, &S->m->x0, "x0", 1, in, 1, out) != RT_OK) return RT_ERROR;
+    for (i = 0; i < S->m->nx; i++) {
+        if (!isfinite(S->x[i])) { /* x0 stays pending: x is never used or saved as valid */
+            LOG_ERR(S, "initial value of state %s is not finite (value = %g)", S->m->names[1 + i],
+                    S->x[i]);
+            return RT_ERROR;
+        }
+    }
     S->x0_pending = 0;
     rt_invalidate(S);
     return RT_OK;
@@ -347,10 +360,7 @@ int rt_check_parameters(rt_instance* S) {
             return RT_ERROR;
         }
     }
-    if (!(S->h > 0.0) || !isfinite(S->h)) {
-        LOG_ERR(S, "%s must be positive and finite (value = %g)", m->names[step_vr], S->h);
-        return RT_ERROR;
-    }
+    if (rt_check_step(S, S->h) != RT_OK) return RT_ERROR;
     if (m->nc == 0) return RT_OK;
     in[0] = S->p;
     out[0] = S->c;
@@ -364,6 +374,22 @@ int rt_check_parameters(rt_instance* S) {
     return RT_OK;
 }
 
+static int step_in_range(double h) { return isfinite(h) && h >= RT_MIN_STEP; }
+
+int rt_check_step(rt_instance* S, double h) {
+    if (step_in_range(h)) return RT_OK;
+    LOG_ERR(S, "%s must be positive and finite, at least %g s (value = %g)",
+            S->m->names[rt_n_vr(S->m) - 1], RT_MIN_STEP, h);
+    return RT_ERROR;
+}
+
+int rt_report_non_finite(rt_instance* S, unsigned vr, double value) {
+    int status = S->is_cs ? RT_ERROR : RT_DISCARD;
+    rt_log(S, status, S->is_cs ? LOG_ERROR : LOG_DISCARD,
+           "%s is not finite (value = %g) at t = %.17g", rt_var_name(S->m, vr), value, S->t);
+    return status;
+}
+
 static int eval_ode(rt_instance* S, const double* x, double* xdot) {
     const double* in[3];
     double* out[1];
@@ -375,9 +401,13 @@ static int eval_ode(rt_instance* S, const double* x, double* xdot) {
 }
 
 int rt_derivatives(rt_instance* S) {
+    int i;
     if (S->xdot_ok) return RT_OK;
     if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
     if (eval_ode(S, S->x, S->xdot) != RT_OK) return RT_ERROR;
+    for (i = 0; i < S->m->nx; i++)
+        if (!isfinite(S->xdot[i]))
+            return rt_report_non_finite(S, (unsigned)(1 + S->m->nx + i), S->xdot[i]);
     S->xdot_ok = 1;
     return RT_OK;
 }
@@ -386,7 +416,7 @@ int rt_outputs(rt_instance* S) {
     const rt_model* m = S->m;
     const double* in[5];
     double* out[1];
-    int n = 3;
+    int n = 3, i;
     if (S->y_ok) return RT_OK;
     if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
     in[0] = S->x;
@@ -398,6 +428,9 @@ int rt_outputs(rt_instance* S) {
     }
     out[0] = S->y;
     if (m->ny > 0 && call(S, &m->out, "out", n, in, 1, out) != RT_OK) return RT_ERROR;
+    for (i = 0; i < m->ny; i++) /* never a silent NaN or Inf: the importer gets a status */
+        if (!isfinite(S->y[i]))
+            return rt_report_non_finite(S, (unsigned)(1 + m->nx + rt_n_der(m) + m->nu + i), S->y[i]);
     S->y_ok = 1;
     return RT_OK;
 }
@@ -437,15 +470,17 @@ static int check_states(rt_instance* S) {
     return RT_OK;
 }
 
-#define MAX_SUBSTEPS 10000000.0
-
 static int rk4(rt_instance* S, double t0, double H) {
     int nx = S->m->nx, i;
-    double r = H / S->h, hs, h2, h6;
+    double r, hs, h2, h6;
     long long k, n;
-    if (!(r - 1e-6 < MAX_SUBSTEPS)) {
-        LOG_ERR(S, "step of %g s needs more than %g substeps of h_int = %g s", H, MAX_SUBSTEPS,
-                S->h);
+    if (rt_check_step(S, S->h) != RT_OK) return RT_ERROR;
+    r = H / S->h;
+    /* the cap is answered before any work; it also keeps ceil(r) inside long long */
+    if (!(r - 1e-6 < (double)RT_MAX_SUBSTEPS)) {
+        LOG_ERR(S, "communication step %g s needs %.3g RK4 substeps of h_int = %g s, more than "
+                "the cap of %d substeps per step: refused (use shorter steps or a larger h_int)",
+                H, r, S->h, RT_MAX_SUBSTEPS);
         return RT_ERROR;
     }
     /* equal substeps that hit t0 + H exactly; the tolerance keeps 1e-3/1e-4 at 10 */
@@ -473,9 +508,19 @@ static int sample(rt_instance* S, double t0, double H) {
     const rt_model* m = S->m;
     const double* in[5];
     double* out[1];
-    double r = H / S->h, tk;
-    long long k, n = (long long)floor(r + 0.5);
+    double r, tk;
+    long long k, n;
     int i, nin = 4;
+    if (rt_check_step(S, S->h) != RT_OK) return RT_ERROR;
+    r = H / S->h;
+    /* the cap is answered before any work; it also keeps floor(r + 0.5) inside long long */
+    if (!(r < (double)RT_MAX_SAMPLES + 0.5)) {
+        LOG_ERR(S, "communication step %g s needs %.3g samples of %s = %g s, more than the cap "
+                "of %d samples per step: refused (use shorter steps)", H, r,
+                m->names[rt_n_vr(m) - 1], S->h, RT_MAX_SAMPLES);
+        return RT_ERROR;
+    }
+    n = (long long)floor(r + 0.5);
     if (n < 1 || fabs(r - (double)n) > 1e-9 * (double)n) {
         LOG_ERR(S, "communication step %g s is not a multiple of the sample time %s = %g s", H,
                 m->names[rt_n_vr(m) - 1], S->h);
@@ -500,9 +545,26 @@ static int sample(rt_instance* S, double t0, double H) {
 }
 
 int rt_do_step(rt_instance* S, double t0, double H) {
+    double t_before = S->t, t_end = t0 + H;
+    size_t bytes = (size_t)S->m->nx * sizeof(double);
     int status;
+    if (!(H > 0.0) || !isfinite(H) || !isfinite(t0)) {
+        LOG_ERR(S, "step from t = %.17g by %g s: both must be finite and the step positive", t0, H);
+        return RT_ERROR;
+    }
+    if (!isfinite(t_end) || !(t_end > t0)) {
+        LOG_ERR(S, "step from t = %.17g by %g s is refused: the time %s", t0, H,
+                isfinite(t_end) ? "would not advance (the step is below its resolution)"
+                                : "would overflow");
+        return RT_ERROR;
+    }
+    memcpy(S->x_good, S->x, bytes);
     rt_invalidate(S);
     status = S->m->kind == RT_DISCRETE ? sample(S, t0, H) : rk4(S, t0, H);
+    if (status != RT_OK) { /* roll back: the last good state at the last successful time */
+        memcpy(S->x, S->x_good, bytes);
+        S->t = t_before;
+    }
     rt_invalidate(S);
     return status;
 }
@@ -546,6 +608,49 @@ static unsigned int n_real(const rt_model* m) {
     return (unsigned int)(2 + m->nx + m->nu + m->np);
 }
 
+/* Each FMU state is one allocation: a link to the instance's next state, then the state
+ * bytes (what rt_state_size counts and the importer's pointer points to). */
+typedef struct rt_state_link {
+    struct rt_state_link* next;
+} rt_state_link;
+#define LINK_BYTES ((sizeof(rt_state_link) + 15) / 16 * 16) /* keeps the doubles aligned */
+
+static rt_state_link** find_state(rt_instance* S, const void* state) {
+    rt_state_link** p = (rt_state_link**)&S->states;
+    for (; *p; p = &(*p)->next)
+        if ((const char*)*p + LINK_BYTES == (const char*)state) return p;
+    return NULL;
+}
+
+void* rt_state_alloc(rt_instance* S) {
+    rt_state_link* l = (rt_state_link*)S->alloc(S, 1, LINK_BYTES + rt_state_size(S));
+    if (!l) return NULL;
+    l->next = (rt_state_link*)S->states;
+    S->states = l;
+    return (char*)l + LINK_BYTES;
+}
+
+int rt_state_owned(rt_instance* S, const void* state) {
+    return state != NULL && find_state(S, state) != NULL;
+}
+
+void rt_state_free(rt_instance* S, void* state) {
+    rt_state_link** p = find_state(S, state);
+    rt_state_link* l;
+    if (!p) return;
+    l = *p;
+    *p = l->next;
+    S->dealloc(S, l);
+}
+
+static void free_states(rt_instance* S) {
+    while (S->states) {
+        rt_state_link* l = (rt_state_link*)S->states;
+        S->states = l->next;
+        S->dealloc(S, l);
+    }
+}
+
 size_t rt_state_size(const rt_instance* S) {
     return sizeof(rt_state_header) + n_real(S->m) * sizeof(double);
 }
@@ -573,10 +678,21 @@ void rt_state_write(const rt_instance* S, void* buffer) {
     memcpy(d, S->p, (size_t)m->np * sizeof(double));
 }
 
+/* The i-th double of the payload; memcpy because an importer's buffer may be unaligned. */
+static double payload(const void* buffer, unsigned i) {
+    double d;
+    memcpy(&d, (const char*)buffer + sizeof(rt_state_header) + i * sizeof(double), sizeof d);
+    return d;
+}
+
 int rt_state_check(rt_instance* S, const void* buffer, size_t size) {
+    const rt_model* m = S->m;
     rt_state_header h;
-    int valid_modes =
-        M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR;
+    int valid_modes = S->is_cs
+        ? M_INSTANTIATED | M_INIT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR
+        : M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_TERMINATED | M_ERROR;
+    unsigned i, first_x = 2, first_u = 2 + (unsigned)m->nx, end = n_real(m);
+    double t, step;
     if (size != rt_state_size(S)) {
         LOG_ERR(S, "FMU state has %lu bytes, expected %lu", (unsigned long)size,
                 (unsigned long)rt_state_size(S));
@@ -594,6 +710,34 @@ int rt_state_check(rt_instance* S, const void* buffer, size_t size) {
     if (h.is_cs != S->is_cs || !(h.mode & valid_modes) || (h.mode & (h.mode - 1))) {
         LOG_ERR(S, "FMU state does not fit this instance (interface type or mode %d)", h.mode);
         return RT_ERROR;
+    }
+    /* x0 is pending only before initialization ends (or if it failed) */
+    if ((h.x0_pending != 0 && h.x0_pending != 1) ||
+        (h.x0_pending && !(h.mode & (M_INSTANTIATED | M_INIT | M_ERROR)))) {
+        LOG_ERR(S, "FMU state has an invalid initial-state flag %d in mode %s", h.x0_pending,
+                rt_mode_name(h.mode));
+        return RT_ERROR;
+    }
+    t = payload(buffer, 0);
+    step = payload(buffer, 1);
+    if (!isfinite(t)) {
+        LOG_ERR(S, "FMU state has the time t = %g, which is not finite", t);
+        return RT_ERROR;
+    }
+    if (!step_in_range(step)) {
+        LOG_ERR(S, "FMU state has %s = %g, outside the allowed range (finite, at least %g s)",
+                m->names[rt_n_vr(m) - 1], step, RT_MIN_STEP);
+        return RT_ERROR;
+    }
+    for (i = h.x0_pending ? first_u : first_x; i < end; i++) { /* a pending x is recomputed */
+        double v = payload(buffer, i);
+        if (!isfinite(v)) {
+            unsigned vr = i < first_u ? 1 + (i - first_x)
+                        : i < first_u + (unsigned)m->nu ? 1 + (unsigned)(m->nx + rt_n_der(m)) + (i - first_u)
+                        : rt_n_vr(m) - 1 - (unsigned)m->np + (i - first_u - (unsigned)m->nu);
+            LOG_ERR(S, "FMU state has %s = %g, which is not finite", rt_var_name(m, vr), v);
+            return RT_ERROR;
+        }
     }
     return RT_OK;
 }

@@ -34,6 +34,13 @@ enum {
 #define RT_N_CATEGORIES 6
 extern const char* const rt_category_names[RT_N_CATEGORIES];
 
+/* Work caps and step range (issue 14), stated to importers in the README ("What the FMUs
+ * promise an importer"). A call that would exceed a cap is refused before any work starts.
+ * At the smallest step, the project's 1 ms communication step is exactly at the cap. */
+#define RT_MAX_SUBSTEPS 1000000 /* RK4 substeps per DoStep (continuous models) */
+#define RT_MAX_SAMPLES 1000000  /* samples per DoStep (discrete models) */
+#define RT_MIN_STEP 1e-9        /* smallest h_int or Ts in s */
+
 /* What a value reference refers to. */
 typedef enum { V_UNKNOWN, V_TIME, V_X, V_DX, V_U, V_Y, V_P, V_STEP } rt_var_kind;
 
@@ -64,6 +71,8 @@ struct rt_instance {
     int xdot_ok, y_ok;
     double *k1, *k2, *k3, *k4, *xt, *dx, *du, *ddx, *ddy;
     double* data; /* n_data, RT_DISCRETE only */
+    double* x_good; /* nx: the state at the start of a step, restored if the step fails */
+    void* states;   /* FMU states allocated for this instance (a list, freed with it) */
 
     /* CasADi work arrays, sized at instantiation from the generated *_work functions */
     const double** arg;
@@ -94,16 +103,29 @@ void rt_set_defaults(rt_instance* S);
 void rt_invalidate(rt_instance* S);
 int rt_ensure_x0(rt_instance* S);        /* in init mode, x = x0(p) */
 int rt_check_parameters(rt_instance* S); /* logs the failed check and its value */
-int rt_derivatives(rt_instance* S);       /* fills S->xdot */
-int rt_outputs(rt_instance* S);           /* fills S->y */
+int rt_check_step(rt_instance* S, double h); /* range of h_int / Ts, logs the value */
+/* Logs that the value of variable vr is not finite; returns the status to report: RT_DISCARD
+ * for Model Exchange (the standard's "function outside its domain: retry with a smaller
+ * step"), RT_ERROR for Co-Simulation (whose getters must not return Discard). */
+int rt_report_non_finite(rt_instance* S, unsigned vr, double value);
+int rt_derivatives(rt_instance* S);       /* fills S->xdot; non-finite: see rt_report_non_finite */
+int rt_outputs(rt_instance* S);           /* fills S->y; non-finite: see rt_report_non_finite */
 int rt_get_real(rt_instance* S, unsigned vr, double* value);
+/* On failure the state and time are those before the call (the last successful time). */
 int rt_do_step(rt_instance* S, double t0, double H);
 /* seeds dx (nx), du (nu) -> dxdot (nx), dy (ny), for continuous models */
 int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy);
 
+/* FMU states are allocated and owned by the instance; rt_free_arrays frees those still
+ * outstanding. rt_state_owned tells whether a pointer is one of this instance's states. */
+void* rt_state_alloc(rt_instance* S); /* NULL if out of memory */
+int rt_state_owned(rt_instance* S, const void* state);
+void rt_state_free(rt_instance* S, void* state); /* state must be owned */
 size_t rt_state_size(const rt_instance* S);
 void rt_state_write(const rt_instance* S, void* buffer);
-int rt_state_check(rt_instance* S, const void* buffer, size_t size); /* logs what is wrong */
+/* Header and payload ranges (t, h, mode for the interface type, x0 flag, finite values); the
+ * buffer may be unaligned. Logs what is wrong. */
+int rt_state_check(rt_instance* S, const void* buffer, size_t size);
 void rt_state_read(rt_instance* S, const void* buffer);
 
 #endif

@@ -433,7 +433,7 @@ def test_bit_flip_in_swingup_table_is_detected(controllers, tmp_path):
     ("SwingUpLQR", {"t1": -1.0}, "t1 must not be negative"),
     ("SwingUpLQR", {"robot_gravity_compensated": -0.5}, "robot_gravity_compensated must be between 0 and 1"),
     ("SwingUpLQRExperiment", {"m[7]": 0.0}, "m[7] must be positive (value = 0)"),
-    ("Supervisor", {"Ts": 0.0}, "Ts must be positive and finite (value = 0)"),
+    # Ts out of range is refused earlier, by fmi2SetReal (tests/fuzz, case 3)
 ])
 def test_non_physical_parameter_is_rejected_at_exit_initialization(fmu_name, params, message, controllers):
     ctrl = controllers[fmu_name]

@@ -411,12 +411,26 @@ def test_negative_mass_fails_at_exit_initialization(toy_dir, toy_md):
     fmu.setReal([v["m[1]"]], [-2.5])
     assert status_of(fmu.exitInitializationMode) == fmi2Error
     assert "mass m[1] must be positive (value = -2.5)" in log.text()
-    log.clear()
+    free(fmu)
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-3, 1e-12, 1e-300])
+def test_step_parameter_out_of_range_is_refused_where_it_is_set(toy_dir, toy_md, h):
+    """h_int below RT_MIN_STEP = 1e-9 s (or not positive) is refused by fmi2SetReal and the
+    rejected call changes nothing: the default 1e-4 s still integrates."""
+    v = vrs(toy_md)
+    log = LogCapture()
+    fmu = open_instance(toy_dir, toy_md, "CS", log)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    assert status_of(fmu.setReal, [v["h_int"]], [h]) == fmi2Error
+    assert f"h_int must be positive and finite, at least 1e-09 s (value = {h:g})" in log.text()
     fmu.reset()
     fmu.enterInitializationMode()
-    fmu.setReal([v["h_int"]], [0.0])
-    assert status_of(fmu.exitInitializationMode) == fmi2Error
-    assert "h_int must be positive and finite (value = 0)" in log.text()
+    fmu.setReal([v["h_int"]], [1e-9])  # the smallest allowed step is accepted
+    fmu.setReal([v["h_int"]], [1e-4])
+    fmu.exitInitializationMode()
+    assert fmu.getReal([v["h_int"]]) == [1e-4]
     free(fmu)
 
 
