@@ -644,10 +644,18 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 
 #define STATUS_MASK (M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
 
+/* The standard's answer for status information the FMU cannot give, with the reason logged. */
+static fmi2Status no_status(rt_instance* S, const char* f, int kind) {
+    rt_log(S, RT_DISCARD, LOG_DISCARD,
+           "%s: status kind %d is not available (fmi2DoStep is synchronous: only "
+           "fmi2DoStepStatus, fmi2LastSuccessfulTime and fmi2Terminated are answered)", f, kind);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* value) {
     BEGIN(fmi2GetStatus, STATUS_MASK, CS_ONLY)
     NOT_NULL(value, "fmi2GetStatus")
-    if (s != fmi2DoStepStatus) return fmi2Discard;
+    if (s != fmi2DoStepStatus) return no_status(S, "fmi2GetStatus", (int)s);
     *value = fmi2OK;
     return fmi2OK;
 }
@@ -655,29 +663,27 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* value) {
     BEGIN(fmi2GetRealStatus, STATUS_MASK, CS_ONLY)
     NOT_NULL(value, "fmi2GetRealStatus")
-    if (s != fmi2LastSuccessfulTime) return fmi2Discard;
+    if (s != fmi2LastSuccessfulTime) return no_status(S, "fmi2GetRealStatus", (int)s);
     *value = S->t;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value) {
     BEGIN(fmi2GetIntegerStatus, STATUS_MASK, CS_ONLY)
-    (void)s;
     (void)value;
-    return fmi2Discard;
+    return no_status(S, "fmi2GetIntegerStatus", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value) {
     BEGIN(fmi2GetBooleanStatus, STATUS_MASK, CS_ONLY)
     NOT_NULL(value, "fmi2GetBooleanStatus")
-    if (s != fmi2Terminated) return fmi2Discard;
+    if (s != fmi2Terminated) return no_status(S, "fmi2GetBooleanStatus", (int)s);
     *value = fmi2False;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* value) {
     BEGIN(fmi2GetStringStatus, STATUS_MASK, CS_ONLY)
-    (void)s;
     (void)value;
-    return fmi2Discard;
+    return no_status(S, "fmi2GetStringStatus", (int)s);
 }

@@ -1,0 +1,176 @@
+"""Build the sanitizer harness (fmi2_harness.c) against one FMU's shipped sources.
+
+Used by the pytest fixture in test_fuzz_fmi2.py and from the command line, for example to
+show that the issue-14 cases fail on an older runtime:
+
+    python tests/fuzz/sanitizer_build.py build/fmus/CascadeStabilizer.fmu --case 1 \
+        --runtime-rev <git revision>
+
+The harness is compiled with gcc, -fsanitize=address,undefined,float-cast-overflow (GCC's
+-fsanitize=undefined leaves float-cast-overflow out) and -fno-sanitize-recover=all, so that any
+report ends the process. Builds are cached under build/fuzz/ by a hash of every input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+HARNESS_C = HERE / "fmi2_harness.c"
+CACHE = ROOT / "build" / "fuzz"
+SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all"]
+CFLAGS = ["-std=c99", "-g", "-fno-omit-frame-pointer", "-Wall", *SANITIZE]
+# The runtime and API layer at -O1 (they run the most, e.g. the data-table CRC); the harness and
+# the large straight-line CasADi files at -O0, which compiles them about 8 times faster.
+RUNTIME_FILES = {"runtime.c", "fmi2.c"}
+# Runtime options: report and stop at the first finding, leaks included; exit codes that the
+# harness itself never uses.
+SANITIZER_ENV = {
+    "ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1:abort_on_error=0:exitcode=86",
+    "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=87",
+    "LSAN_OPTIONS": "exitcode=88",
+}
+# Markers of a sanitizer report on stderr.
+REPORT_MARKERS = ("runtime error:", "AddressSanitizer", "LeakSanitizer", "UndefinedBehaviorSanitizer")
+# The model functions the runtime calls through rt_model_info: wrapped to count the work.
+FUNCTION_SLOTS = ("ode", "out", "x0", "checks", "fwd", "update")
+
+
+def find_gcc() -> str | None:
+    gcc = shutil.which("gcc")
+    if not gcc:
+        return None
+    r = subprocess.run([gcc, "-fsanitize=address,undefined", "-x", "c", "-", "-o", os.devnull],
+                       input="int main(void){return 0;}", text=True, capture_output=True)
+    return gcc if r.returncode == 0 else None
+
+
+@dataclass
+class Harness:
+    exe: Path
+    resource_uri: str
+    model: str
+
+    def run(self, *args: str, timeout: float = 600.0) -> subprocess.CompletedProcess:
+        env = {**os.environ, **SANITIZER_ENV}
+        return subprocess.run([str(self.exe), self.resource_uri, *args], capture_output=True,
+                              text=True, timeout=timeout, env=env)
+
+
+def model_functions(model_c: str) -> dict[str, str]:
+    """{slot: C function name} of the functions in model.c's rt_model_info table."""
+    table = model_c[model_c.index("const rt_model rt_model_info"):]
+    slots = re.findall(r"\{(\w+), \w+\}", table)[:len(FUNCTION_SLOTS)]  # {f, f_work} or {0, 0}
+    if len(slots) < len(FUNCTION_SLOTS):
+        raise RuntimeError("cannot find the six function slots in model.c's rt_model_info")
+    return {slot: name for slot, name in zip(FUNCTION_SLOTS, slots) if name != "0"}
+
+
+def _digest(paths: list[Path], extra: str) -> str:
+    h = hashlib.sha256(extra.encode())
+    for p in sorted(paths):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
+          gcc: str = "gcc") -> Harness:
+    """Extract `fmu`, optionally replace its runtime (runtime.c/.h, fmi2.c) by the files in
+    `runtime_dir`, compile everything with the sanitizers and return the harness."""
+    fmu = Path(fmu)
+    name = fmu.stem
+    staging = cache / f".{name}-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(staging)
+    src = staging / "sources"
+    if runtime_dir is not None:
+        for f in ("runtime.c", "runtime.h", "fmi2.c"):
+            shutil.copy(Path(runtime_dir) / f, src / f)
+    inputs = [*src.iterdir(), HARNESS_C]
+    key = _digest(inputs, " ".join(CFLAGS) + " ".join(sorted(RUNTIME_FILES)))
+    final = cache / f"{name}-{key}"
+    exe = final / "harness"
+    if not exe.exists():
+        funcs = model_functions((src / "model.c").read_text())
+        defines = [f"-DFN_{slot.upper()}={fn}" for slot, fn in funcs.items()]
+        wraps = [f"-Wl,--wrap={fn}" for fn in funcs.values()]
+        objs, procs = [], []
+        c_files = sorted(src.glob("*.c")) + [HARNESS_C]
+        for c in c_files:
+            obj = staging / (c.stem + ".o")
+            opt = "-O1" if c.name in RUNTIME_FILES else "-O0"
+            cmd = [gcc, "-c", *CFLAGS, opt, "-I", str(src), *defines, str(c), "-o", str(obj)]
+            procs.append((c, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                              text=True)))
+            objs.append(obj)
+            if len([p for _, p in procs if p.poll() is None]) >= 2:  # two at a time: shared machine
+                procs[-2][1].wait()
+        for c, p in procs:
+            out = p.communicate()[0]
+            if p.returncode != 0:
+                raise RuntimeError(f"compiling {c.name} for {name} failed:\n{out}")
+        link = [gcc, *SANITIZE, *[str(o) for o in objs], *wraps, "-lm", "-o", str(staging / "harness")]
+        r = subprocess.run(link, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"linking the harness for {name} failed:\n{r.stderr}")
+        for o in objs:
+            o.unlink()
+        for old in cache.glob(f"{name}-*"):  # builds of older sources of this FMU
+            shutil.rmtree(old, ignore_errors=True)
+        staging.rename(final)  # complete builds only: a half-built one never has this name
+    else:
+        shutil.rmtree(staging, ignore_errors=True)
+    resources = final / "resources"
+    return Harness(exe, resources.as_uri() + "/", name)
+
+
+def sanitizer_report(stderr: str) -> bool:
+    return any(m in stderr for m in REPORT_MARKERS)
+
+
+def _runtime_from_git(rev: str, dest: Path) -> Path:
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("runtime.c", "runtime.h", "fmi2.c"):
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:fmu_build/runtime/{f}"],
+                              capture_output=True, text=True, check=True).stdout
+        (dest / f).write_text(text)
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("fmu", type=Path)
+    ap.add_argument("--runtime-rev", help="take runtime.c/.h and fmi2.c from this git revision")
+    ap.add_argument("--runtime-dir", type=Path, help="take runtime.c/.h and fmi2.c from this folder")
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--case", type=int, help="run one of the issue's numbered cases (1..9)")
+    g.add_argument("--fuzz", nargs=2, metavar=("SEED", "N"), help="run N sequences from SEED")
+    g.add_argument("--trace", metavar="SEED", help="replay one sequence, printing every call")
+    a = ap.parse_args(argv)
+    runtime = a.runtime_dir
+    if a.runtime_rev:
+        runtime = _runtime_from_git(a.runtime_rev, CACHE / f".runtime-{a.runtime_rev}")
+    h = build(a.fmu, runtime)
+    args = (["case", str(a.case)] if a.case is not None else
+            ["fuzz", *a.fuzz] if a.fuzz else ["trace", a.trace])
+    r = h.run(*args)
+    sys.stdout.write(r.stdout)
+    sys.stderr.write(r.stderr)
+    print(f"exit status {r.returncode}" + ("; sanitizer report" if sanitizer_report(r.stderr) else ""))
+    return r.returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())
