@@ -41,14 +41,16 @@ OTHERS = ["SphericalPendulumCartesian", "SwingUpLQRExperiment", "Disturbance"]
 DISCRETE = {"SwingUpLQR", "SwingUpLQRExperiment", "CascadeStabilizer", "Sensors", "Supervisor",
             "Disturbance"}
 
-# Where each numbered case applies (the harness answers 77 elsewhere). Case 5 needs a step that
-# fails: the plants and CascadeStabilizer overflow their states with inputs at +-1e308.
+# Each numbered case on the main FMUs that had the defect: every pair fails on the runtime before
+# the fix (test_cases_fail_on_the_runtime_before_the_fix). Case 1 is for the sampled
+# controllers, 3 for the trajectory table, 7 for the RK4 plants; case 4 needs outputs that
+# extreme inputs reach, case 5 a step that fails (states overflowing at inputs of +-1e308).
 CASES = {
-    1: sorted(DISCRETE & set(MAIN)),
+    1: ["CascadeStabilizer", "Sensors", "Supervisor", "SwingUpLQR"],
     2: MAIN,
     3: ["SwingUpLQR"],
-    4: MAIN,
-    5: ["SphericalPendulumRobot", "SphericalPendulumRobotElastic", "CascadeStabilizer"],
+    4: ["CascadeStabilizer", "SwingUpLQR"],
+    5: ["CascadeStabilizer", "Sensors", "SphericalPendulumRobot", "SphericalPendulumRobotElastic"],
     6: MAIN,
     7: ["SphericalPendulumRobot", "SphericalPendulumRobotElastic"],
     8: MAIN,
@@ -59,6 +61,7 @@ TITLES = {1: "unbounded sampling loop", 2: "float-to-integer conversions", 3: "d
           7: "plant step length", 8: "FMU states leak", 9: "restored payloads trusted"}
 SEQUENCES, SEQUENCES_SLOW = 2000, 10_000
 TIMEOUT = 600  # s: a hang detector only; the caps themselves are checked by counting work
+HANG = 60  # s: what counts as hanging on the runtime before the fix (any case takes < 10 s now)
 
 
 @pytest.fixture(scope="session")
@@ -113,12 +116,17 @@ def test_random_call_sequences_long(harness, fmu):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fmu", OTHERS)
-def test_issue_cases_on_the_other_fmus(harness, fmu):
+@pytest.mark.parametrize("fmu", MAIN + OTHERS)
+def test_issue_cases_on_every_fmu(harness, fmu):
+    """The same promises on every FMU and case that applies (77: it does not, e.g. case 1 on a
+    plant), including those that already held before the fix."""
+    applied = 0
     for case in TITLES:
         r = harness(fmu).run("case", str(case), timeout=TIMEOUT)
         if r.returncode != 77:
+            applied += 1
             _check(r, f"case {case} ({TITLES[case]}) on {fmu}")
+    assert applied >= 5  # 2, 6, 8, 9 everywhere, and 1 or 7
 
 
 # The last revision before the fix (the runtime of that commit is rebuilt into the harness).
@@ -150,5 +158,37 @@ def test_cases_fail_on_the_runtime_before_the_fix(harness_before_fix, case):
     """Each case is a real test: with the runtime of BEFORE_FIX it fails (a sanitizer report,
     a broken promise or work done before a refusal) on every FMU it applies to."""
     for fmu in CASES[case]:
-        r = harness_before_fix(fmu).run("case", str(case), timeout=TIMEOUT)
+        try:
+            r = harness_before_fix(fmu).run("case", str(case), timeout=HANG)
+        except subprocess.TimeoutExpired:
+            continue  # the defect itself (case 1: 10^9 samples of a stateless controller)
         assert r.returncode not in (0, 77), f"case {case} passes on {fmu} before the fix"
+
+
+# ------------------------------------------------------------------ no shared mutable state
+
+# Writable data the C start-up files put into every shared library, not ours.
+CRT_SYMBOLS = {"completed.0", "__dso_handle", "__TMC_END__"}
+
+
+@pytest.mark.parametrize("fmu", MAIN + OTHERS)
+def test_binaries_hold_no_writable_global_data(project_fmus, tmp_path, fmu):
+    """The README's threading promise: instances share no mutable state. Every object symbol of
+    the shipped binary in a writable section (.data, .bss) would be shared by all instances;
+    the constant tables live in .rodata/.data.rel.ro (read-only after relocation)."""
+    import shutil
+    import zipfile
+
+    objdump = shutil.which("objdump")
+    if not objdump:
+        pytest.skip("objdump (binutils) is not available")
+    so = tmp_path / f"{fmu}.so"
+    with zipfile.ZipFile(Path(project_fmus) / f"{fmu}.fmu") as zf:
+        so.write_bytes(zf.read(f"binaries/linux64/{fmu}.so"))
+    table = subprocess.run([objdump, "-t", str(so)], capture_output=True, text=True,
+                           check=True).stdout
+    objects = [line.split() for line in table.splitlines() if " O " in line]
+    writable = {f[-1] for f in objects if f[-3] in (".data", ".bss")} - CRT_SYMBOLS
+    read_only = {f[-1] for f in objects if f[-3] in (".rodata", ".data.rel.ro")}
+    assert writable == set(), writable
+    assert "rt_model_info" in read_only  # the table is found, so the check sees the symbols
