@@ -643,7 +643,7 @@ static int may_discard(const char* f) {
 
 static void status_seen(seq* q, fmi2Status s) {
     q->calls++;
-    if (verbose) fprintf(stderr, "    -> %d (%lld evaluations)\n", (int)s, evals_in_call);
+    if (verbose) fprintf(stderr, "    %s -> %d (%lld evaluations)\n", current_call, (int)s, evals_in_call);
     if ((int)s < 0 || (int)s > 3) {
         fail("%s returned status %d (only fmi2OK..fmi2Error are expected)", current_call, (int)s);
         return;
