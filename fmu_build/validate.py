@@ -181,14 +181,18 @@ def _outputs_vr(md) -> list[int]:
 def _check_state_roundtrip(fmu, md, kind: str, problems: list[str]) -> None:
     """Save, continue, restore, continue again: the continuations must be identical."""
     vr = _outputs_vr(md) or [md.modelVariables[0].valueReference]
-    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    # inputs move around their start values: all-zero joint angles, for example, are a singular
+    # robot configuration where a controller rightly answers non-finite outputs with an error
+    in_vars = [v for v in md.modelVariables if v.causality == "input"]
+    inputs = [v.valueReference for v in in_vars]
+    base = [float(v.start or 0.0) for v in in_vars]
     dt = float(md.defaultExperiment.stepSize or 1e-3) if md.defaultExperiment else 1e-3
 
     def advance(t0: float, n: int) -> np.ndarray:
         rows = []
         for k in range(n):
             if inputs:
-                fmu.setReal(inputs, [0.1 * math.sin(20 * (t0 + k * dt))] * len(inputs))
+                fmu.setReal(inputs, [b + 0.1 * math.sin(20 * (t0 + k * dt)) for b in base])
             if kind == "CS":
                 fmu.doStep(t0 + k * dt, dt)
             else:
