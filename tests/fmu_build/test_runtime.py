@@ -520,3 +520,52 @@ def test_validate_reports_non_fmus_instead_of_raising(tmp_path, toy_fmu):
                 dst.writestr(item, src.read(item))
     problems = validate_fmu(stripped)
     assert problems and all("shared library" in p for p in problems)  # one line per interface
+
+
+# ------------------------------------------------------------------ non-finite results (issue 14)
+
+
+def test_me_non_finite_derivative_is_discard_and_the_instance_stays_usable(toy_dir, toy_md, toy_defn):
+    """Model Exchange: a state where k3 x^3 overflows gives fmi2Discard (the standard's
+    "function outside its domain: retry with a smaller step"), not NaN with fmi2OK; the next
+    state evaluates normally and equals CasADi."""
+    from fmpy.fmi2 import fmi2Discard
+
+    f, _ = _casadi(toy_defn)
+    fmu, log = started(toy_dir, toy_md, "ME")
+    dx = np.zeros(4)
+    fmu.setContinuousStates(arr([1e200, 0.0, 0.0, 0.0]).ctypes.data_as(DP), 4)
+    assert status_of(fmu.getDerivatives, dx.ctypes.data_as(DP), 4) == fmi2Discard
+    assert "der(v[1]) is not finite (value = -inf)" in log.text()
+    x = arr([0.1, -0.2, 0.3, 0.0])
+    fmu.setContinuousStates(x.ctypes.data_as(DP), 4)
+    fmu.getDerivatives(dx.ctypes.data_as(DP), 4)
+    np.testing.assert_allclose(dx, np.array(f(x, 0.0, TOY_P)[0]).ravel(), rtol=1e-12, atol=1e-300)
+    free(fmu)
+
+
+def test_cs_non_finite_output_is_an_error_and_a_failed_step_is_rolled_back(toy_dir, toy_md):
+    """Co-Simulation: F = DBL_MAX makes a[2] = (F - f12) / m[2] overflow (m[2] = 0.7 < 1).
+    fmi2GetReal answers fmi2Error naming a[2]; the step whose state overflows fails and leaves
+    time and state of the last good step, which fmi2LastSuccessfulTime reports."""
+    import sys
+
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+    v = vrs(toy_md)
+    xs = [v["time"], v["x[1]"], v["x[2]"], v["v[1]"], v["v[2]"]]
+    for check_output in (True, False):
+        fmu, log = started(toy_dir, toy_md, "CS")
+        for k in range(3):
+            fmu.doStep(k * 1e-3, 1e-3)
+        good = fmu.getReal(xs)
+        fmu.setReal([v["F"]], [sys.float_info.max])
+        if check_output:
+            assert status_of(fmu.getReal, [v["a[2]"]]) == fmi2Error
+            assert "a[2] is not finite (value = inf)" in log.text()
+        else:
+            assert status_of(fmu.doStep, 3e-3, 1e-3) == fmi2Error
+            assert "became non-finite" in log.text()
+            assert fmu.getRealStatus(fmi2LastSuccessfulTime) == good[0] == 3e-3
+            assert fmu.getReal(xs) == good  # bit for bit the state before the failed step
+        free(fmu)
