@@ -173,7 +173,11 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
              + cC * (dyn.rnea(js, qd, zeros, P.g) - g_s)  # C qd
              + cE * ca.vertcat(B_t * v[:N_R], 0, 0)
              - cG * ca.vertcat(robot_gravity(q, P), 0, 0))
-    tau = tau_s[:N_R]
+    # While inactive the torque is only a preview the supervisor weighs with 0 (4.31); where the
+    # law is undefined there (a singular Jacobian in (4.23), e.g. an importer that starts every
+    # input at 0, the stretched arm), it is 0 instead of NaN, so an inactive cascade never
+    # stops the loop. Active, a non-finite torque stays an error of the FMU (fmi2Error).
+    tau = ca.if_else(ca.logic_or(active >= 0.5, ca.fabs(tau_s[:N_R]) <= 1e300), tau_s[:N_R], 0)
 
     # next state
     on = ca.if_else(enable >= 0.5, 1, 0)
@@ -269,6 +273,8 @@ def reference_step(xd, u, prm: dict, model, Ts: float = W.TS):
     C = prm["use_coriolis"] * model.coriolis_matrix(q, qd)
     g = model.gravity(q) - prm["robot_gravity_compensated"] * np.r_[model.robot_gravity(q), 0.0, 0.0]
     tau = (D @ v + C @ qd + g)[:7]
+    if active <= 0.5:  # inactive: 0 where the law is undefined (see the law)
+        tau = np.where(np.abs(tau) <= 1e300, tau, 0.0)
     if enable >= 0.5:
         xn = np.r_[1.0, r_I + Ts * dr, r_dxy + Ts * rd_dxy + Ts ** 2 / 2 * a, rd_dxy + Ts * a]
     else:

@@ -61,7 +61,9 @@ COMPOSITE_FILES = ["composite.c", "composite.h", "composite_rename.h"]
 # it calls must be renamed to the composite layer (composite_rename.h)
 GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "rt_n_vr",
                       "rt_n_der", "rt_category_names", "rt_invalidate", "rt_state_size",
-                      "rt_state_write", "rt_state_check", "rt_model_info"}
+                      "rt_state_write", "rt_state_check", "rt_model_info",
+                      # bookkeeping on the instance itself (the fused one's own h and states)
+                      "rt_check_step", "rt_state_alloc", "rt_state_owned", "rt_state_free"}
 RENAMED_RT_SYMBOLS = {"rt_alloc_arrays", "rt_free_arrays", "rt_set_defaults", "rt_ensure_x0",
                       "rt_check_parameters", "rt_derivatives", "rt_outputs", "rt_get_real",
                       "rt_do_step", "rt_directional", "rt_state_read"}
