@@ -221,7 +221,7 @@ def interrupt(args, *, cwd, wait_for_line: bool):
 def test_ctrl_c_during_the_build_leaves_no_partial_fmu(tmp_path):
     rc, err = interrupt(["build", "--out", tmp_path / "fmus", "--quiet"], cwd=tmp_path,
                         wait_for_line=False)
-    assert rc == 130 and err == "cosim: interrupted\n"
+    assert (rc, err) == (130, "cosim: interrupted\n")
     left = list((tmp_path / "fmus").iterdir()) if (tmp_path / "fmus").exists() else []
     assert all(p.suffix in (".fmu", ".stamp") for p in left), left  # finished ones only
 
