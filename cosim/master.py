@@ -246,7 +246,8 @@ class InstancePool:
     from the loaded library by the next run, so an error state never leaks into another run.
     """
 
-    def __init__(self):
+    def __init__(self, extract_dir: str | None = None):
+        self._extract_dir = extract_dir  # None: the system's temporary folder
         self._unzip: dict[Path, str] = {}
         self._insts: dict[tuple[str, Path], _Instance] = {}
 
@@ -257,7 +258,7 @@ class InstancePool:
             from fmu_build.files import extract_fmu
 
             if key[1] not in self._unzip:  # a damaged archive: FmuArchiveError, nothing left
-                self._unzip[key[1]] = extract_fmu(path)
+                self._unzip[key[1]] = extract_fmu(path, dir=self._extract_dir)
             inst = self._insts[key] = _Instance(name, path, md, self._unzip[key[1]])
         return inst
 

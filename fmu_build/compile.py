@@ -45,11 +45,19 @@ def compile_shared_library(cc: str, src_dir: Path, c_files: list[str], so: Path,
         cmd = [cc, *base, opt, "-I", str(src_dir), str(src), "-o", str(obj)]
         jobs.append([f, obj, err, time.perf_counter(), subprocess.Popen(
             cmd, stdout=subprocess.DEVNULL, stderr=err), None])
-    while any(j[5] is None for j in jobs):
+    try:
+        while any(j[5] is None for j in jobs):
+            for j in jobs:
+                if j[5] is None and j[4].poll() is not None:
+                    j[5] = time.perf_counter() - j[3]
+            time.sleep(0.005)
+    except BaseException:  # Ctrl-C: stop the compilers before the caller removes their folder
         for j in jobs:
-            if j[5] is None and j[4].poll() is not None:
-                j[5] = time.perf_counter() - j[3]
-        time.sleep(0.005)
+            if j[4].poll() is None:
+                j[4].kill()
+            j[4].wait()
+            j[2].close()
+        raise
     errors = []
     for f, _, err, _, pr, _ in jobs:
         err.seek(0)

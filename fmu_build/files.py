@@ -114,13 +114,13 @@ def check_fmu_archive(path) -> None:
             _member_error(path, zf, info, lambda _b: None)
 
 
-def extract_fmu(path, prefix: str = "sip-cosim-fmu-") -> str:
+def extract_fmu(path, prefix: str = "sip-cosim-fmu-", dir: str | None = None) -> str:
     """Unpack ``path`` into a new temporary folder and return it (the caller removes it). On
     any failure (a damaged member, a full disk, Ctrl-C) the folder is removed before the
     error propagates: no partial binary is left in the temporary folder."""
     import shutil
 
-    root = Path(tempfile.mkdtemp(prefix=prefix))
+    root = Path(tempfile.mkdtemp(prefix=prefix, dir=dir))
     try:
         with _open_zip(path) as zf:
             for info in zf.infolist():

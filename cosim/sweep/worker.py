@@ -14,6 +14,7 @@ the run left the model's domain) or ``fmu_error``, anything else a row with stat
 
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
@@ -32,6 +33,19 @@ from ..scenario import Scenario
 from .spec import apply_overrides
 
 _local = threading.local()
+_all_pools: list[InstancePool] = []  # of every thread, closed at exit (extraction folders)
+_all_lock = threading.Lock()
+
+
+@atexit.register
+def _close_pools_at_exit() -> None:
+    with _all_lock:
+        pools, _all_pools[:] = list(_all_pools), []
+    for pool in pools:
+        try:
+            pool.close()
+        except Exception:  # noqa: BLE001 - exiting: free what can be freed
+            pass
 
 
 def _cache() -> dict:
@@ -45,8 +59,22 @@ def _variant(key: str, scenario: Scenario, fmu_dir: str | None):
     """(resolved variant scenario, instance pool) of this thread, created on first use."""
     c = _cache()
     if key not in c:
-        c[key] = (resolve(scenario, fmu_dir=fmu_dir), InstancePool())
+        pool = InstancePool(_worker_directory())
+        with _all_lock:
+            _all_pools.append(pool)
+        c[key] = (resolve(scenario, fmu_dir=fmu_dir), pool)
     return c[key]
+
+
+def _worker_directory() -> str | None:
+    """A Dask worker's own folder (removed by Dask when the worker ends, also when it is
+    killed), so that pooled FMU extractions never outlive the worker; None elsewhere."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError):  # not inside a Dask worker
+        return None
 
 
 def close_all() -> None:
@@ -54,6 +82,9 @@ def close_all() -> None:
     c = _cache()
     for _, pool in c.values():
         pool.close()
+        with _all_lock:
+            if pool in _all_pools:
+                _all_pools.remove(pool)
     c.clear()
 
 
