@@ -208,16 +208,7 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
 
 def _ldl_det(M: ca.SX) -> ca.SX:
     """det(M) of a symmetric positive semi-definite M as the product of its LDL^T pivots."""
-    n = M.shape[0]
-    L = [[None] * n for _ in range(n)]
-    Dg = [None] * n
-    for i in range(n):
-        for k in range(i + 1):
-            s = M[i, k] - sum((L[i][m] * L[k][m] * Dg[m] for m in range(k)), ca.SX(0))
-            if k == i:
-                Dg[i] = s
-            else:
-                L[i][k] = s / Dg[k]
+    _, Dg = dyn.ldl_factors(M)
     det = Dg[0]
     for d in Dg[1:]:
         det = det * d

@@ -172,11 +172,9 @@ def rnea(joints: list[Joint], qd: ca.SX, qdd: ca.SX, g, f_ext=None) -> ca.SX:
     return ca.vertcat(*tau)
 
 
-def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
-    """Solve M x = b for symmetric positive definite M with an unrolled LDL^T factorization.
-
-    Cheaper than CasADi's symbolic QR and exact for the small dense mass matrices here.
-    """
+def ldl_factors(M: ca.SX) -> tuple[list, list]:
+    """Unrolled LDL^T factors of a symmetric positive (semi-)definite M: the strictly lower
+    entries ``L[i][k]`` (k < i; the unit diagonal is not stored) and the pivots ``Dg``."""
     n = M.shape[0]
     L = [[None] * n for _ in range(n)]
     Dg = [None] * n
@@ -185,9 +183,18 @@ def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
             s = M[i, k] - sum((L[i][m] * L[k][m] * Dg[m] for m in range(k)), ca.SX(0))
             if k == i:
                 Dg[i] = s
-                L[i][i] = ca.SX(1)
             else:
                 L[i][k] = s / Dg[k]
+    return L, Dg
+
+
+def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve M x = b for symmetric positive definite M with an unrolled LDL^T factorization.
+
+    Cheaper than CasADi's symbolic QR and exact for the small dense mass matrices here.
+    """
+    n = M.shape[0]
+    L, Dg = ldl_factors(M)
     y = [None] * n
     for i in range(n):
         y[i] = b[i] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))

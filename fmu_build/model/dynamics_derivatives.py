@@ -37,21 +37,6 @@ from .parameters import Params
 N_Q = system.N_Q
 
 
-def _ldl(M: ca.SX) -> tuple[list, list]:
-    """Unrolled LDL^T factors of the symmetric positive definite M (as in dyn.cholesky_solve)."""
-    n = M.shape[0]
-    L = [[None] * n for _ in range(n)]
-    Dg = [None] * n
-    for i in range(n):
-        for k in range(i + 1):
-            s = M[i, k] - sum((L[i][m] * L[k][m] * Dg[m] for m in range(k)), ca.SX(0))
-            if k == i:
-                Dg[i] = s
-            else:
-                L[i][k] = s / Dg[k]
-    return L, Dg
-
-
 def _ldl_solve(L: list, Dg: list, B: ca.SX) -> ca.SX:
     """Solve L diag(Dg) L^T X = B for a matrix B, column by column (one division per pivot)."""
     n = len(Dg)
@@ -147,7 +132,7 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
     M = dyn.composite_mass_matrix(js)
     if rotor_inertia is not None:
         M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
-    L, Dg = _ldl(M)
+    L, Dg = dyn.ldl_factors(M)
     pe = system.rod_end_position(q, P)
     F = ca.SX.sym("F", 2)
     fe = (system.external_force(F), pe)
