@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--from", dest="source", choices=["python", "modelica"], default="python",
                    help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plant "
                    "SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
+    b.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=2,
+                   help="FMI version of the FMUs: 2 (default, into build/fmus) or 3 (FMI 3.0, "
+                   "same runtime core, into build/fmus3)")
 
     v = sub.add_parser("validate", help="run the project's compliance checks on FMUs")
     v.add_argument("fmus", nargs="+", metavar="FMU")
@@ -168,7 +171,8 @@ def _dispatch(argv: list[str] | None) -> int:
         return docs(args.fmu_dir, args.out, check=args.check)
     if args.command == "build":
         from .commands import build
-        return build(args.out, force=args.force, quiet=args.quiet, source=args.source)
+        return build(args.out, force=args.force, quiet=args.quiet, source=args.source,
+                     fmi_version=args.fmi_version)
     if args.command == "trajectory":
         from pyfmu_controllers.trajectory_cli import run_trajectory
         return run_trajectory(args)

@@ -252,10 +252,15 @@ def docs(fmu_dir: str, out: str, *, check: bool = False) -> int:
 
 
 def build(out: str | None, *, force: bool = False, quiet: bool = False,
-          names: list[str] | None = None, prog: str = "cosim build", source: str = "python") -> int:
+          names: list[str] | None = None, prog: str = "cosim build", source: str = "python",
+          fmi_version: int = 2) -> int:
     """Build the project's FMUs ``names`` (default: all) into ``out``: one line per FMU, "up to
     date" or "rebuilt (reason)", and which swing-up trajectory was used. ``source="modelica"``:
-    the plants that have a Modelica build route, from modelica/SIPCosim (issue 13)."""
+    the plants that have a Modelica build route, from modelica/SIPCosim (issue 13).
+    ``fmi_version=3``: every FMU as FMI 3.0, by default into build/fmus3."""
+    if source == "modelica" and fmi_version != 2:
+        print(f"{prog}: --from modelica builds FMI 2.0 FMUs only; drop --fmi 3", file=sys.stderr)
+        return 2
     if source == "modelica":
         from fmu_build.from_modelica import build_from_modelica
 
@@ -272,9 +277,10 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
         return 0
     from fmu_build.build import build_report
 
-    out = out or "build/fmus"
+    out = out or ("build/fmus" if fmi_version == 2 else f"build/fmus{fmi_version}")
     try:
-        build_report(Path(out), force=force, progress=None if quiet else print, names=names)
+        build_report(Path(out), force=force, progress=None if quiet else print, names=names,
+                     fmi_version=fmi_version)
     except Exception as e:  # a failed build names the FMU and the compiler error
         print(f"{prog}: {e}", file=sys.stderr)
         return 1

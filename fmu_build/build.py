@@ -149,9 +149,11 @@ def source_files(name: str) -> list[Path]:
     return sorted({_module_file(m) for m in modules})
 
 
-def _data_files(name: str) -> list[Path]:
+def _data_files(name: str, fmi_version: int = 2) -> list[Path]:
     files = sorted((ROOT / "fmu_build" / "model" / "data").glob("*.toml"))
-    files += sorted(p for p in (ROOT / "fmu_build" / "runtime").iterdir() if p.suffix in (".c", ".h"))
+    other = "fmi3" if fmi_version == 2 else "fmi2"  # the other version's API layer is no input
+    files += sorted(p for p in (ROOT / "fmu_build" / "runtime").iterdir()
+                    if p.suffix in (".c", ".h") and not p.name.startswith(other))
     if name in TVLQR_NAMES:
         files.append(_committed_trajectory())
     return files
@@ -213,9 +215,12 @@ class _Inputs:
             self._files[p] = hashlib.sha256(p.read_bytes()).hexdigest()[:16]
         return self._files[p]
 
-    def of(self, name: str) -> dict[str, str]:
-        d = {str(p.relative_to(ROOT)): self.file(p) for p in source_files(name) + _data_files(name)}
+    def of(self, name: str, fmi_version: int = 2) -> dict[str, str]:
+        d = {str(p.relative_to(ROOT)): self.file(p)
+             for p in source_files(name) + _data_files(name, fmi_version)}
         d.update(self.settings)
+        if fmi_version != 2:  # FMI 2 stamps from before FMI 3 stay valid
+            d["FMI version"] = f"{fmi_version}.0"
         return d
 
 
@@ -296,11 +301,14 @@ def _definitions(names: list[str], out: Path, progress) -> tuple[dict, str]:
 
 
 def build_report(out: Path, *, force: bool = False, progress: Callable[[str], None] | None = None,
-                 names: Iterable[str] | None = None) -> list[BuildLine]:
+                 names: Iterable[str] | None = None, fmi_version: int = 2) -> list[BuildLine]:
     """Check (and build what changed of) the FMUs ``names`` (default: all) in ``out``; one
-    :class:`BuildLine` per FMU, each also passed to ``progress`` as it is decided."""
+    :class:`BuildLine` per FMU, each also passed to ``progress`` as it is decided.
+    ``fmi_version`` 3: the FMI 3.0 FMUs (keep them in another folder than the FMI 2 ones)."""
     out = Path(out)
     names = list(FMU_NAMES if names is None else dict.fromkeys(names))
+    if fmi_version not in (2, 3):
+        raise BuildError(f"FMI version {fmi_version!r} is not supported; use 2 or 3")
     unknown = [n for n in names if n not in DEFINITION_MODULES]
     if unknown:
         raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; the project builds "
@@ -317,7 +325,7 @@ def build_report(out: Path, *, force: bool = False, progress: Callable[[str], No
     lines: dict[str, BuildLine] = {}
     todo: dict[str, tuple[str, dict[str, str]]] = {}
     for name in names:
-        inputs = digests.of(name)
+        inputs = digests.of(name, fmi_version)
         reason, stamp = ("--force", {}) if force else _check(name, out, inputs)
         if reason is None:
             _fix_modes(out, name)
@@ -335,7 +343,8 @@ def build_report(out: Path, *, force: bool = False, progress: Callable[[str], No
             t0 = time.perf_counter()
             extra = {"trajectory": trajectory} if name in TVLQR_NAMES else {}
             path, status = build_fmu_status(makers[name](), out, opt_level=OPT_LEVEL, force=force,
-                                             inputs=inputs, stamp_extra=extra)
+                                             inputs=inputs, stamp_extra=extra,
+                                             fmi_version=fmi_version)
             lines[name] = BuildLine(name, path, "rebuilt" if status == "built" else "up to date",
                                     reason, time.perf_counter() - t0, extra.get("trajectory", ""))
             if progress:
@@ -360,7 +369,8 @@ def _fix_modes(out: Path, name: str) -> None:
 
 
 def build_all(out: Path, *, force: bool = False, progress: Callable[[str], None] | None = None,
-              names: list[str] | None = None) -> list[Path]:
+              names: list[str] | None = None, fmi_version: int = 2) -> list[Path]:
     """Build the plant and controller FMUs (default: all); unchanged ones are kept. Returns
     the FMU paths (:func:`build_report` tells what happened to each)."""
-    return [line.path for line in build_report(out, force=force, progress=progress, names=names)]
+    return [line.path for line in build_report(out, force=force, progress=progress, names=names,
+                                               fmi_version=fmi_version)]

@@ -26,6 +26,21 @@ RUNTIME_HEADERS = [
     "fmi2FunctionTypes.h",
     "fmi2TypesPlatform.h",
 ]
+RUNTIME_HEADERS_FMI3 = ["runtime.h", "model.h", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                        "fmi3PlatformTypes.h"]
+FMI_VERSIONS = (2, 3)
+
+
+def runtime_files(fmi_version: int = 2) -> tuple[list[str], list[str]]:
+    """(C sources, headers) of the runtime for one FMI version: the same core (runtime.c)
+    under the API layer fmi2.c or fmi3.c."""
+    if fmi_version == 2:
+        return RUNTIME_SOURCES, RUNTIME_HEADERS
+    if fmi_version == 3:
+        return ["fmi3.c", "runtime.c"], RUNTIME_HEADERS_FMI3
+    raise BuildError(f"FMI version {fmi_version!r} is not supported; use one of {FMI_VERSIONS}")
+
+
 CSE = {"cse": True}  # common-subexpression elimination: about 25 % fewer operations in the plants
 
 
@@ -162,8 +177,8 @@ const rt_model rt_model_info = {{
 """
 
 
-def _cmakelists(ident: str, c_files: list[str]) -> str:
-    return f"""# Rebuilds binaries/<platform>/{ident} from these sources (FMI 2.0 shared library).
+def _cmakelists(ident: str, c_files: list[str], fmi_version: int = 2) -> str:
+    return f"""# Rebuilds binaries/<platform>/{ident} from these sources (FMI {fmi_version}.0 shared library).
 cmake_minimum_required(VERSION 3.10)
 project({ident} C)
 # optimized like the shipped binary unless the user asks for another build type
@@ -182,7 +197,7 @@ endif()
 
 
 def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
-                       h_int: float) -> tuple[dict[str, str], list[str]]:
+                       h_int: float, fmi_version: int = 2) -> tuple[dict[str, str], list[str]]:
     """The generated sources/ files of a plant (name -> text) and the C files to compile."""
     main, fwd, jac = _continuous_functions(defn, ident)
     files: dict[str, str] = {}
@@ -195,13 +210,15 @@ def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
     files["model.c"] = _model_c(ident, "RT_CONTINUOUS", sizes, names, defn.inputs,
                                 defn.parameters, defn.checks, h_int, slots,
                                 [f"{ident}_model.h", f"{ident}_fwd.h", f"{ident}_jac.h"])
-    c_files = RUNTIME_SOURCES + [f"{ident}_model.c", f"{ident}_fwd.c", f"{ident}_jac.c", "model.c"]
-    files["CMakeLists.txt"] = _cmakelists(ident, c_files)
+    c_files = runtime_files(fmi_version)[0] + [f"{ident}_model.c", f"{ident}_fwd.c",
+                                               f"{ident}_jac.c", "model.c"]
+    files["CMakeLists.txt"] = _cmakelists(ident, c_files, fmi_version)
     return files, c_files
 
 
 def discrete_sources(defn: DiscreteDefinition, ident: str, names: list[str], ts: float,
-                     data: tuple[int, int, str | None, int]) -> tuple[dict[str, str], list[str]]:
+                     data: tuple[int, int, str | None, int],
+                     fmi_version: int = 2) -> tuple[dict[str, str], list[str]]:
     """The same for a controller; ``data``: (number of values, row length, resources/ file
     name or None, CRC-32 of the values) of its table."""
     funcs = _discrete_functions(defn, ident)
@@ -212,6 +229,6 @@ def discrete_sources(defn: DiscreteDefinition, ident: str, names: list[str], ts:
     slots = dict.fromkeys(("out", "x0", "checks", "update"), True)
     files["model.c"] = _model_c(ident, "RT_DISCRETE", sizes, names, defn.inputs, defn.parameters,
                                 defn.checks, ts, slots, [f"{ident}_model.h"], data)
-    c_files = RUNTIME_SOURCES + [f"{ident}_model.c", "model.c"]
-    files["CMakeLists.txt"] = _cmakelists(ident, c_files)
+    c_files = runtime_files(fmi_version)[0] + [f"{ident}_model.c", "model.c"]
+    files["CMakeLists.txt"] = _cmakelists(ident, c_files, fmi_version)
     return files, c_files

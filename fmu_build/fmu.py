@@ -1,5 +1,5 @@
 """Turn a :class:`~fmu_build.definition.ContinuousDefinition` or
-:class:`~fmu_build.definition.DiscreteDefinition` into an FMI 2.0 FMU file.
+:class:`~fmu_build.definition.DiscreteDefinition` into an FMI 2.0 (or 3.0) FMU file.
 
 A plant FMU holds Model Exchange and Co-Simulation, a controller FMU Co-Simulation (its data
 table in ``resources/``). :func:`build_fmu` checks the definition, generates the sources
@@ -23,14 +23,14 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .codegen import (RUNTIME_DIR, RUNTIME_HEADERS, RUNTIME_SOURCES, continuous_sources,
-                      discrete_sources)
+from .codegen import RUNTIME_DIR, continuous_sources, discrete_sources, runtime_files
 from .compile import LARGE_SOURCE_BYTES, compile_shared_library, compiler_version, find_compiler
 from .definition import ContinuousDefinition, DiscreteDefinition
 from .errors import BuildError
 from .files import atomic_write, file_mode, file_sha256
 from .model_description import (BUILDER_VERSION, continuous_model_description,
                                 discrete_model_description, value_references)
+from .model_description3 import build_description, fmi3_model_description
 from .units import base_unit as _base_unit  # noqa: F401  (old import path)
 from .units import derivative_unit  # noqa: F401  (old import path)
 
@@ -75,7 +75,16 @@ def _check_definition(defn, step_name: str = "h_int") -> str:
     return ident
 
 
-def _generate(defn: ContinuousDefinition, h_int: float) -> _Generated:
+def _for_version(files: dict[str, str], xml: str, ident: str, c_files: list[str],
+                 fmi_version: int) -> str:
+    """FMI 3: the same description in the 3.0 schema, and sources/buildDescription.xml."""
+    if fmi_version == 2:
+        return xml
+    files["buildDescription.xml"] = build_description(ident, c_files)
+    return fmi3_model_description(xml)
+
+
+def _generate(defn: ContinuousDefinition, h_int: float, fmi_version: int = 2) -> _Generated:
     ident = _check_definition(defn)
     L = value_references(len(defn.states), len(defn.inputs), len(defn.outputs),
                          len(defn.parameters))
@@ -86,12 +95,13 @@ def _generate(defn: ContinuousDefinition, h_int: float) -> _Generated:
         + [v.name for v in defn.inputs + defn.outputs + defn.parameters]
         + ["h_int"]
     )
-    files, c_files = continuous_sources(defn, ident, names, h_int)
+    files, c_files = continuous_sources(defn, ident, names, h_int, fmi_version)
     xml = continuous_model_description(defn, ident, L, h_int, c_files)
+    xml = _for_version(files, xml, ident, c_files, fmi_version)
     return _finish_generated(files, xml, {})
 
 
-def _generate_discrete(defn: DiscreteDefinition) -> _Generated:
+def _generate_discrete(defn: DiscreteDefinition, fmi_version: int = 2) -> _Generated:
     ident = _check_definition(defn, step_name="Ts")
     ts = float(defn.sample_time)
     if not (ts > 0 and math.isfinite(ts)):
@@ -117,8 +127,9 @@ def _generate_discrete(defn: DiscreteDefinition) -> _Generated:
     L = value_references(*sizes, n_der=0)
     names = (["time"] + [v.name for v in defn.states + defn.inputs + defn.outputs
                          + defn.parameters] + ["Ts"])
-    files, c_files = discrete_sources(defn, ident, names, ts, data)
+    files, c_files = discrete_sources(defn, ident, names, ts, data, fmi_version)
     xml = discrete_model_description(defn, ident, L, ts, c_files)
+    xml = _for_version(files, xml, ident, c_files, fmi_version)
     return _finish_generated(files, xml, resources)
 
 
@@ -139,9 +150,11 @@ def _finish_generated(files: dict[str, str], xml: str, resources: dict[str, byte
 # ------------------------------------------------------------------ stamp and pack
 
 
-def _stamp_hash(sources: dict[str, str], gen: _Generated, opt_level: str, cc: str) -> str:
+def _stamp_hash(sources: dict[str, str], gen: _Generated, opt_level: str, cc: str,
+                fmi_version: int = 2) -> str:
     """What decides whether an FMU must be rebuilt: sources (runtime included), XML,
-    resources, builder version, flags and compiler."""
+    resources, builder version, flags, compiler and FMI version (FMI 2: not added, so that
+    the stamps of FMI 2 builds from before FMI 3 stay valid)."""
     h256 = hashlib.sha256()
     for name in sorted(sources):
         h256.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
@@ -149,6 +162,8 @@ def _stamp_hash(sources: dict[str, str], gen: _Generated, opt_level: str, cc: st
     for name in sorted(gen.resources):
         h256.update(name.encode() + hashlib.sha256(gen.resources[name]).digest())
     h256.update(f"{BUILDER_VERSION}|{opt_level}|{LARGE_SOURCE_BYTES}|{compiler_version(cc)}".encode())
+    if fmi_version != 2:
+        h256.update(f"|fmi{fmi_version}".encode())
     return h256.hexdigest()
 
 
@@ -181,10 +196,11 @@ def build_fmu(
     force: bool = False,
     h_int: float | None = None,
     verbose: bool = False,
+    fmi_version: int = 2,
 ) -> Path:
     """Build ``out_dir/<defn.name>.fmu`` and return its path (see :func:`build_fmu_status`)."""
     return build_fmu_status(defn, out_dir, opt_level=opt_level, force=force, h_int=h_int,
-                            verbose=verbose)[0]
+                            verbose=verbose, fmi_version=fmi_version)[0]
 
 
 def build_fmu_status(
@@ -197,6 +213,7 @@ def build_fmu_status(
     verbose: bool = False,
     inputs: dict[str, str] | None = None,
     stamp_extra: dict | None = None,
+    fmi_version: int = 2,
 ) -> tuple[Path, str]:
     """Build ``out_dir/<defn.name>.fmu``; returns ``(path, "built" | "unchanged")``.
 
@@ -211,7 +228,8 @@ def build_fmu_status(
     ``inputs`` (file or setting -> digest, from :mod:`fmu_build.build`) and ``stamp_extra``
     are recorded in the stamp: the next ``cosim build`` compares the inputs without
     generating any code. "unchanged" means the generated code equals the stamp's, so the
-    FMU was kept and only the stamp refreshed.
+    FMU was kept and only the stamp refreshed. ``fmi_version`` 3 builds the FMI 3.0 FMU
+    (same core, API layer fmi3.c, :mod:`fmu_build.model_description3`).
     """
     t_start = time.perf_counter()
     h = float(h_int if h_int is not None else getattr(defn, "h_int", None) or DEFAULT_H_INT)
@@ -219,19 +237,20 @@ def build_fmu_status(
         raise BuildError(f"{defn.name}: h_int must be positive, got {h}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    rt_sources, rt_headers = runtime_files(fmi_version)  # raises for an unknown version
     if isinstance(defn, DiscreteDefinition):
-        gen = _generate_discrete(defn)
+        gen = _generate_discrete(defn, fmi_version)
     else:
-        gen = _generate(defn, h)
+        gen = _generate(defn, h, fmi_version)
     t_gen = time.perf_counter() - t_start
     ident = defn.name
     fmu = out_dir / f"{ident}.fmu"
     stamp_path = out_dir / f"{ident}.fmu.stamp"
 
     cc = find_compiler()
-    runtime = {n: (RUNTIME_DIR / n).read_text() for n in RUNTIME_SOURCES + RUNTIME_HEADERS}
+    runtime = {n: (RUNTIME_DIR / n).read_text() for n in rt_sources + rt_headers}
     sources = {**runtime, **gen.files}
-    digest = _stamp_hash(sources, gen, opt_level, cc)
+    digest = _stamp_hash(sources, gen, opt_level, cc, fmi_version)
 
     if not force and fmu.is_file() and stamp_path.is_file():
         try:
@@ -266,6 +285,7 @@ def build_fmu_status(
     stamp = {
         "hash": digest,
         "guid": gen.guid,
+        "fmi_version": f"{fmi_version}.0",
         "seconds": {
             "generate": round(t_gen, 3),
             "compile": round(t_compile, 3),
