@@ -163,7 +163,7 @@ def _stamp_hash(sources: dict[str, str], gen: _Generated, opt_level: str, cc: st
         h256.update(name.encode() + hashlib.sha256(gen.resources[name]).digest())
     h256.update(f"{BUILDER_VERSION}|{opt_level}|{LARGE_SOURCE_BYTES}|{compiler_version(cc)}".encode())
     if fmi_version != 2:
-        h256.update(f"|fmi{fmi_version}".encode())
+        h256.update(f"|fmi{fmi_version}|{_platform_fmi3()}".encode())  # binaries/<tuple>/
     return h256.hexdigest()
 
 
@@ -177,6 +177,17 @@ def _write_zip(path: Path, members: dict[str, bytes]) -> None:
 
 
 _atomic_write = atomic_write  # old name
+
+
+def _platform_fmi3() -> str:
+    """FMI 3.0 platform tuple (2.5.1.1): <architecture>-<operating system>."""
+    import platform
+
+    arch = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64",
+            "i386": "x86", "i686": "x86"}.get(platform.machine().lower(), platform.machine().lower())
+    system = {"Linux": "linux", "Darwin": "darwin", "Windows": "windows"}.get(platform.system(),
+                                                                             "linux")
+    return f"{arch}-{system}"
 
 
 def _platform() -> str:
@@ -276,7 +287,8 @@ def build_fmu_status(
         times = compile_shared_library(cc, src, sorted(c_files), so, opt_level)
         t_compile = time.perf_counter() - t0
         members = {"modelDescription.xml": gen.xml.encode()}
-        members[f"binaries/{_platform()}/{ident}.so"] = so.read_bytes()
+        plat = _platform() if fmi_version == 2 else _platform_fmi3()
+        members[f"binaries/{plat}/{ident}.so"] = so.read_bytes()
         for name, text in sources.items():
             members[f"sources/{name}"] = text.encode()
         for name, blob in gen.resources.items():
