@@ -21,8 +21,9 @@ PLANTS = ["SphericalPendulumRobot", "SphericalPendulumCartesian",
 CONTROLLERS = ["Sensors", "CascadeStabilizer", "Supervisor", "Disturbance", "SwingUpLQR",
                "SwingUpLQRExperiment"]
 STOP, STEP = 0.05, 1e-3
-# explicit Euler at 1 ms diverges on the stiff elastic plant (K = 15000 N m/rad) at 0.04 s
-ME_STEP = {"SphericalPendulumRobotElastic": 1e-5}
+# fmpy's Model Exchange Euler steps at the output interval; at 1 ms it diverges on the stiff
+# elastic plant (K = 15000 N m/rad) at 0.039 s in both versions: compare up to 0.03 s there
+ME_STOP = {"SphericalPendulumRobotElastic": 0.03}
 
 
 @functools.lru_cache(maxsize=None)
@@ -46,19 +47,17 @@ def _recorded(md) -> list[str]:
             if v.causality == "output" or (v.causality == "local" and "der(" not in v.name)]
 
 
-def _simulate(path, fmi_type: str):
+def _simulate(path, fmi_type: str, stop: float = STOP):
     d = _unzipped(path)
     md = read_model_description(d)
-    kw = {}
-    if fmi_type == "ModelExchange":
-        kw = dict(solver="Euler", step_size=ME_STEP.get(md.modelName, STEP))
-    return simulate_fmu(d, fmi_type=fmi_type, stop_time=STOP, output_interval=STEP,
-                        input=_inputs(md), output=_recorded(md), **kw)
+    kw = dict(solver="Euler", step_size=STEP) if fmi_type == "ModelExchange" else {}
+    return simulate_fmu(d, fmi_type=fmi_type, stop_time=stop, output_interval=STEP,
+                        input=_inputs(md, stop), output=_recorded(md), **kw)
 
 
-def _compare(r3, r2):
+def _compare(r3, r2, stop: float = STOP):
     assert r3.dtype.names == r2.dtype.names
-    assert len(r3) == len(r2) == round(STOP / STEP) + 1
+    assert len(r3) == len(r2) == round(stop / STEP) + 1
     for name in r2.dtype.names:
         np.testing.assert_allclose(r3[name], r2[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
@@ -97,8 +96,9 @@ def test_fmpy_validates_the_fmi3_fmu_and_its_variables_equal_the_fmi2_ones(fmu3,
 @pytest.mark.parametrize("name", PLANTS)
 @pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
 def test_plant_results_equal_the_fmi2_fmu(fmu3, fmu2, name, fmi_type):
-    r3, r2 = _simulate(fmu3(name), fmi_type), _simulate(fmu2(name), fmi_type)
-    _compare(r3, r2)
+    stop = ME_STOP.get(name, STOP) if fmi_type == "ModelExchange" else STOP
+    r3, r2 = _simulate(fmu3(name), fmi_type, stop), _simulate(fmu2(name), fmi_type, stop)
+    _compare(r3, r2, stop)
     moved = max(np.ptp(r2[n]) for n in r2.dtype.names if n != "time")
     assert moved > 1e-6  # the comparison is not between two constant records
 
