@@ -27,6 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 HARNESS_C = HERE / "fmi2_harness.c"
+HARNESS_FMI3_C = HERE / "fmi3_harness.c"  # the FMI 3.0 layer (fmi3.c), for build/fmus3 FMUs
 CACHE = ROOT / "build" / "fuzz"
 SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all"]
 CFLAGS = ["-std=c99", "-g", "-fno-omit-frame-pointer", "-Wall", *SANITIZE]
@@ -85,11 +86,13 @@ def _digest(paths: list[Path], extra: str) -> str:
 
 
 def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
-          gcc: str = "gcc") -> Harness:
+          gcc: str = "gcc", harness: Path = HARNESS_C) -> Harness:
     """Extract `fmu`, optionally replace its runtime (runtime.c/.h, fmi2.c) by the files in
-    `runtime_dir`, compile everything with the sanitizers and return the harness."""
+    `runtime_dir`, compile everything with the sanitizers and return the harness.
+    ``harness=HARNESS_FMI3_C``: an FMI 3.0 FMU (no evaluation counting, native resource path)."""
     fmu = Path(fmu)
-    name = fmu.stem
+    fmi3 = harness != HARNESS_C
+    name = fmu.stem + ("-fmi3" if fmi3 else "")
     staging = cache / f".{name}-{os.getpid()}"
     shutil.rmtree(staging, ignore_errors=True)
     with zipfile.ZipFile(fmu) as zf:
@@ -98,19 +101,19 @@ def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
     if runtime_dir is not None:
         for f in ("runtime.c", "runtime.h", "fmi2.c"):
             shutil.copy(Path(runtime_dir) / f, src / f)
-    inputs = [*src.iterdir(), HARNESS_C]
+    inputs = [*src.iterdir(), harness]
     key = _digest(inputs, " ".join(CFLAGS) + " ".join(sorted(RUNTIME_FILES)))
     final = cache / f"{name}-{key}"
     exe = final / "harness"
     if not exe.exists():
-        funcs = model_functions((src / "model.c").read_text())
+        funcs = {} if fmi3 else model_functions((src / "model.c").read_text())
         defines = [f"-DFN_{slot.upper()}={fn}" for slot, fn in funcs.items()]
         wraps = [f"-Wl,--wrap={fn}" for fn in funcs.values()]
         objs, procs = [], []
-        c_files = sorted(src.glob("*.c")) + [HARNESS_C]
+        c_files = sorted(src.glob("*.c")) + [harness]
         for c in c_files:
             obj = staging / (c.stem + ".o")
-            opt = "-O1" if c.name in RUNTIME_FILES else "-O0"
+            opt = "-O1" if c.name in RUNTIME_FILES or c.name == "fmi3.c" else "-O0"
             cmd = [gcc, "-c", *CFLAGS, opt, "-I", str(src), *defines, str(c), "-o", str(obj)]
             procs.append((c, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                               text=True)))
@@ -128,11 +131,14 @@ def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
         for o in objs:
             o.unlink()
         for old in cache.glob(f"{name}-*"):  # builds of older sources of this FMU
-            shutil.rmtree(old, ignore_errors=True)
+            if re.fullmatch(r"[0-9a-f]{16}", old.name[len(name) + 1:]):  # not <name>-fmi3-<key>
+                shutil.rmtree(old, ignore_errors=True)
         staging.rename(final)  # complete builds only: a half-built one never has this name
     else:
         shutil.rmtree(staging, ignore_errors=True)
     resources = final / "resources"
+    if fmi3:  # FMI 3 passes a native path ending in a separator
+        return Harness(exe, str(resources) + os.sep, name)
     return Harness(exe, resources.as_uri() + "/", name)
 
 
