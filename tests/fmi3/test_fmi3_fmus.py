@@ -300,3 +300,32 @@ def test_refused_instantiations_log_why(fmu3):
     with pytest.raises(Exception, match="Failed to instantiate"):
         bad.instantiate(logMessage=log.callback)
     assert "instantiationToken {not-the-token} does not match" in log.text()
+
+
+# ------------------------------------------------------------------ cosim build --fmi 3
+
+
+def test_cosim_build_fmi3_builds_fmi3_and_the_stamp_holds_the_version(tmp_path, capsys):
+    import json
+
+    from cosim.cli import _parser
+    from cosim.commands import build
+
+    # building all ten takes about a minute: the option is checked on the parser, the build
+    # with one FMU through commands.build (what `cosim build` calls)
+    assert _parser().parse_args(["build"]).fmi_version == 2
+    assert _parser().parse_args(["build", "--fmi", "3"]).fmi_version == 3
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["build", "--fmi", "4"])
+    assert build(None, fmi_version=3, source="modelica") == 2
+    assert "--from modelica builds FMI 2.0 FMUs only" in capsys.readouterr().err
+    out = tmp_path / "fmus3"
+
+    assert build(str(out), fmi_version=3, names=["Sensors"], quiet=True) == 0
+    assert read_model_description(str(out / "Sensors.fmu")).fmiVersion == "3.0"
+    stamp = json.loads((out / "Sensors.fmu.stamp").read_text())
+    assert stamp["fmi_version"] == "3.0" and stamp["inputs"]["FMI version"] == "3.0"
+    # the same folder asked for FMI 2: the version is an input, so the FMU is rebuilt as 2.0
+    assert build(str(out), fmi_version=2, names=["Sensors"]) == 0
+    assert "rebuilt (FMI version, " in capsys.readouterr().out
+    assert read_model_description(str(out / "Sensors.fmu")).fmiVersion == "2.0"
