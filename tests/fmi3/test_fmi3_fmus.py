@@ -68,6 +68,17 @@ def _compare(r3, r2, stop: float = STOP):
 @pytest.mark.parametrize("name", PLANTS + CONTROLLERS)
 def test_fmpy_validates_the_fmi3_fmu_and_its_variables_equal_the_fmi2_ones(fmu3, fmu2, name):
     assert validate_fmu(str(fmu3(name))) == []
+    # fmpy does not check sources/buildDescription.xml: its FMI 3 schema does
+    import zipfile
+    from pathlib import Path
+
+    import fmpy
+    from lxml import etree
+
+    xsd = Path(fmpy.__file__).parent / "schema" / "fmi3" / "fmi3BuildDescription.xsd"
+    build_xml = zipfile.ZipFile(fmu3(name)).read("sources/buildDescription.xml")
+    schema = etree.XMLSchema(etree.parse(str(xsd)))
+    assert schema.validate(etree.fromstring(build_xml)), schema.error_log
     md3, md2 = read_model_description(str(fmu3(name))), read_model_description(str(fmu2(name)))
     assert (md3.fmiVersion, md2.fmiVersion) == ("3.0", "2.0")
     assert (md3.modelExchange is not None) == (md2.modelExchange is not None) == (name not in CONTROLLERS)
