@@ -52,6 +52,11 @@ static void cb_log(rt_instance* S, int status, const char* category, const char*
 
 /* ---------------------------------------------------------------- helpers */
 
+/* The core's mode names, with FMI 3's name of the Co-Simulation step state. */
+static const char* mode_name(int mode) {
+    return mode == M_STEP_COMPLETE ? "stepMode" : rt_mode_name(mode);
+}
+
 static fmi3Status fail(rt_instance* S) {
     if (S->mode != M_FATAL) S->mode = M_ERROR;
     return fmi3Error;
@@ -67,7 +72,7 @@ static int allowed(rt_instance* S, const char* f, int mask, int type) {
         return 0;
     }
     if (!(S->mode & mask)) {
-        ERR(S, "%s must not be called in state %s", f, rt_mode_name(S->mode));
+        ERR(S, "%s must not be called in state %s", f, mode_name(S->mode));
         return 0;
     }
     return 1;
@@ -82,7 +87,7 @@ static int allowed(rt_instance* S, const char* f, int mask, int type) {
     if (!(P)) return ERR(S, "%s: argument %s must not be NULL", F, #P);
 
 static fmi3Status set_mode(rt_instance* S, int mode) {
-    rt_log(S, RT_OK, LOG_EVENTS, "%s -> %s", rt_mode_name(S->mode), rt_mode_name(mode));
+    rt_log(S, RT_OK, LOG_EVENTS, "%s -> %s", mode_name(S->mode), mode_name(mode));
     S->mode = mode;
     return fmi3OK;
 }
@@ -381,7 +386,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
                        (unsigned)vr[k]);
         if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
             return ERR(S, "fmi3SetFloat64: parameter %s (vr %u) is fixed and cannot be set in %s",
-                       name, (unsigned)vr[k], rt_mode_name(S->mode));
+                       name, (unsigned)vr[k], mode_name(S->mode));
         if (kind == V_STEP && rt_check_step(S, values[k]) != RT_OK) return fail(S);
     }
     for (k = 0; k < nvr; k++) {

@@ -290,7 +290,7 @@ def test_bad_calls_return_fmi3error_with_a_log_message(fmu3):
 
     log = _Log(); f = _slave3(path, log)
     assert _status(f.enterInitializationMode) == 3  # already in step mode
-    assert "fmi3EnterInitializationMode must not be called in state stepComplete" in log.text()
+    assert "fmi3EnterInitializationMode must not be called in state stepMode" in log.text()
 
 
 def test_refused_instantiations_log_why(fmu3):
