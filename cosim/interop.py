@@ -149,10 +149,8 @@ class LibcosimRun:
     def __init__(self, resolved: ResolvedScenario, *, inputs: str = "source",
                  record: list[tuple[str, str]] | None = None, stop_time: float | None = None,
                  log_level: str = "WARNING"):
-        from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
         from libcosimpy.CosimSlave import CosimLocalSlave
 
         if inputs not in ("source", "fmu"):
@@ -216,7 +214,17 @@ class LibcosimRun:
                 raise LibcosimError(f"connection {c}: {_last_error()}")
             self.conn_src[c.dst] = c.src
 
-        # what to record: as our master (scenario variables, then metric signals)
+        self._observe(record, inputs, stop_time)
+        self.setup_seconds = time.perf_counter() - t0
+
+    def _observe(self, record: list[tuple[str, str]] | None, inputs: str,
+                 stop_time: float | None) -> None:
+        """What to record, as our master (scenario variables, then metric signals), and the
+        time-series observer for it; needs ``execution``, ``index``, ``conn_src``."""
+        from libcosimpy.CosimEnums import CosimVariableType
+        from libcosimpy.CosimObserver import CosimObserver
+
+        resolved, s, ex = self.resolved, self.scenario, self.execution
         if record is None:
             record = [r for r, _ in s.record]
             record += [r for r in metric_refs(s.metrics) if r not in record]
@@ -246,7 +254,6 @@ class LibcosimRun:
             if not self.observer.start_time_series(o.index, o.vr, vt):
                 raise LibcosimError(f"cannot observe slave {o.index} vr {o.vr}: "
                                     f"{_last_error()}")
-        self.setup_seconds = time.perf_counter() - t0
 
     # -- reading the time-series observer
 

@@ -430,7 +430,7 @@ def run_libcosim_ssp(ssp: str | Path, *, stop_time: float | None = None,
 
 def _ssp_run_class():
     from ..interop import NS as NANO
-    from ..interop import LibcosimError, LibcosimRun, _last_error, _Observed, _vtype
+    from ..interop import LibcosimError, LibcosimRun, _last_error
 
     class SspRun(LibcosimRun):
         """LibcosimRun whose execution comes from the SSP instead of being assembled."""
@@ -438,12 +438,8 @@ def _ssp_run_class():
         def __init__(self, ssp: Path, *, stop_time=None, log_level="WARNING"):
             import time
 
-            from libcosimpy.CosimEnums import CosimVariableType
             from libcosimpy.CosimExecution import CosimExecution
             from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-            from libcosimpy.CosimObserver import CosimObserver
-
-            from ..scenario import metric_refs
 
             t0 = time.perf_counter()
             resolved = resolve(load_ssp(ssp))
@@ -458,24 +454,7 @@ def _ssp_run_class():
                 raise LibcosimError(f"libcosim cannot load {ssp}: {_last_error()}") from None
             self.index = {i.name.decode(): i.index for i in ex.slave_infos()}
             self.conn_src = {c.dst: c.src for c in s.connections}
-            record = [r for r, _ in s.record]
-            record += [r for r in metric_refs(s.metrics) if r not in record]
-            self.recorded = list(dict.fromkeys(record))
-            self.observed = []
-            for f, v in self.recorded:
-                of, ov = self.conn_src.get((f, v)) or (f, v)
-                var = resolved.variable(of, ov)
-                self.observed.append(_Observed(self.index[of], var.valueReference, _vtype(var)))
-            self.n_steps = (s.n_steps if stop_time is None
-                            else int(round((stop_time - s.start_time) / s.step_size)))
-            self.observer = CosimObserver.create_time_series(self.n_steps + 1)
-            if not ex.add_observer(self.observer):
-                raise LibcosimError(f"cannot add the observer: {_last_error()}")
-            for o in {(o.index, o.vr, o.vtype): o for o in self.observed}.values():
-                vt = CosimVariableType.REAL if o.vtype == "Real" else CosimVariableType.INTEGER
-                if not self.observer.start_time_series(o.index, o.vr, vt):
-                    raise LibcosimError(f"cannot observe slave {o.index} vr {o.vr}: "
-                                        f"{_last_error()}")
+            self._observe(None, "source", stop_time)
             self.setup_seconds = time.perf_counter() - t0
 
     return SspRun
