@@ -32,6 +32,18 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
+def write_zip(path: Path, members: dict[str, bytes]) -> None:
+    """A reproducible zip: members sorted, fixed timestamps, mode 0644 inside the archive."""
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(members):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, members[name])
+
+
 def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

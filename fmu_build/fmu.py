@@ -18,7 +18,6 @@ import re
 import tempfile
 import time
 import uuid
-import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +26,7 @@ from .codegen import RUNTIME_DIR, continuous_sources, discrete_sources, runtime_
 from .compile import LARGE_SOURCE_BYTES, compile_shared_library, compiler_version, find_compiler
 from .definition import ContinuousDefinition, DiscreteDefinition
 from .errors import BuildError
-from .files import atomic_write, file_mode, file_sha256
+from .files import atomic_write, file_mode, file_sha256, write_zip
 from .model_description import (BUILDER_VERSION, continuous_model_description,
                                 discrete_model_description, value_references)
 from .model_description3 import build_description, fmi3_model_description
@@ -167,16 +166,6 @@ def _stamp_hash(sources: dict[str, str], gen: _Generated, opt_level: str, cc: st
     return h256.hexdigest()
 
 
-def _write_zip(path: Path, members: dict[str, bytes]) -> None:
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name in sorted(members):
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, members[name])
-
-
-_atomic_write = atomic_write  # old name
 
 
 def _platform_fmi3() -> str:
@@ -271,7 +260,7 @@ def build_fmu_status(
         if old.get("hash") == digest and old.get("fmu_sha256") in (None, file_sha256(fmu)):
             if inputs is not None or stamp_extra:  # refresh what the fast check compares
                 old.update(inputs=inputs, fmu_sha256=file_sha256(fmu), **(stamp_extra or {}))
-                _atomic_write(stamp_path, lambda p: p.write_text(json.dumps(old, indent=1)))
+                atomic_write(stamp_path, lambda p: p.write_text(json.dumps(old, indent=1)))
             os.chmod(fmu, file_mode())  # FMUs of older builds were 0600
             return fmu, "unchanged"
 
@@ -293,7 +282,7 @@ def build_fmu_status(
             members[f"sources/{name}"] = text.encode()
         for name, blob in gen.resources.items():
             members[f"resources/{name}"] = blob
-        _atomic_write(fmu, lambda p: _write_zip(p, members))
+        atomic_write(fmu, lambda p: write_zip(p, members))
     stamp = {
         "hash": digest,
         "guid": gen.guid,
@@ -309,7 +298,7 @@ def build_fmu_status(
         "inputs": inputs,
         **(stamp_extra or {}),
     }
-    _atomic_write(stamp_path, lambda p: p.write_text(json.dumps(stamp, indent=1)))
+    atomic_write(stamp_path, lambda p: p.write_text(json.dumps(stamp, indent=1)))
     if verbose:
         print(f"built {fmu} in {stamp['seconds']['total']} s")
     return fmu, "built"

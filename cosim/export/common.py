@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -43,18 +41,8 @@ def check_output(path: Path, member: str, what: str) -> Path:
 
 
 def atomic_zip(path: Path, members: dict[str, bytes]) -> None:
-    """Write the zip under a temporary name in the same folder, then rename it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            for name in sorted(members):
-                info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, members[name])
-        os.chmod(tmp, 0o644)  # mkstemp's 0600 would keep other users out
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write the zip under a temporary name in the same folder, then rename it (the builder's
+    own reproducible zip and atomic write, so exports get the normal file mode too)."""
+    from fmu_build.files import atomic_write, write_zip
+
+    atomic_write(path, lambda p: write_zip(p, members))
