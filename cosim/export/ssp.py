@@ -84,14 +84,6 @@ def _type_element(parent, var, unit: str | None):
     return el
 
 
-def _value_text(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
 def _parameter_set(resolved: ResolvedScenario, inst: str) -> etree._Element:
     """Every parameter of ``inst`` with the value the scenario runs it with."""
     s = resolved.scenario

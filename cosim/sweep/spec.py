@@ -411,7 +411,7 @@ def _axis(c: _Check, ref: str, raw: Any, design: str, resolved: ResolvedScenario
                 lows = np.full(k, c.number(raw["low"], key + ".low"))
                 highs = np.full(k, c.number(raw["high"], key + ".high"))
             if np.any(lows > highs):
-                raise c.err(key, f"low > high", "low <= high")
+                raise c.err(key, "low > high", "low <= high")
             if dist == "log-uniform" and np.any(lows <= 0):
                 raise c.err(key + ".low", f"{lows.min():g}", "a positive bound (log-uniform)")
             ax.lows, ax.highs = [float(x) for x in lows], [float(x) for x in highs]

@@ -15,7 +15,6 @@ the run left the model's domain) or ``fmu_error``, anything else a row with stat
 from __future__ import annotations
 
 import atexit
-import json
 import math
 import os
 import threading
@@ -75,17 +74,6 @@ def _worker_directory() -> str | None:
         return get_worker().local_directory
     except (ImportError, ValueError):  # not inside a Dask worker
         return None
-
-
-def close_all() -> None:
-    """Free every pooled FMU instance of this thread (tests, benchmarks)."""
-    c = _cache()
-    for _, pool in c.values():
-        pool.close()
-        with _all_lock:
-            if pool in _all_pools:
-                _all_pools.remove(pool)
-    c.clear()
 
 
 def classify(e: BaseException) -> str:
@@ -187,7 +175,3 @@ def is_success(row: dict, success: dict) -> bool:
         if v is None or (isinstance(v, float) and math.isnan(v)) or v > bound:
             return False
     return True
-
-
-def jsonable(v):
-    return json.loads(json.dumps(v, default=float))

@@ -135,7 +135,6 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
     L, Dg = dyn.ldl_factors(M)
     pe = system.rod_end_position(q, P)
     F = ca.SX.sym("F", 2)
-    fe = (system.external_force(F), pe)
     rhs = ca.vertcat(*[tau9[i] for i in range(N_Q)]) - dyn.rnea(js, qd, ca.SX.zeros(N_Q), P.g, (system.external_force(F_ext), pe))
     dfric = ca.SX.zeros(N_Q, N_Q)
     if friction:
