@@ -40,6 +40,20 @@ class AlgebraicLoopError(ScenarioError):
             hint="add a delay or a discrete state in one of the FMUs; the master never adds one")
 
 
+def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """The scalar names of an FMI 3 array variable's elements, row-major, in the structured
+    naming convention the FMI 2 FMUs use: ``q`` (9,) -> ``q[1]`` .. ``q[9]``, ``com`` (9, 3) ->
+    ``com[1,1]`` .. ``com[9,3]``, ``der(q)`` -> ``der(q[1])`` ..; a scalar keeps its name."""
+    if not shape:
+        return [name]
+    idx = [()]
+    for n in shape:
+        idx = [i + (k,) for i in idx for k in range(1, n + 1)]
+    inner, der = (name[4:-1], True) if name.startswith("der(") and name.endswith(")") else (name, False)
+    names = [f"{inner}[{','.join(map(str, i))}]" for i in idx]
+    return [f"der({n})" for n in names] if der else names
+
+
 @dataclass
 class ModelInfo:
     """What the master needs from one FMU file's modelDescription.xml."""

@@ -29,7 +29,7 @@ from .errors import BuildError
 from .files import atomic_write, file_mode, file_sha256, write_zip
 from .model_description import (BUILDER_VERSION, continuous_model_description,
                                 discrete_model_description, value_references)
-from .model_description3 import build_description, fmi3_model_description
+from .model_description3 import build_description, fmi3_model_description, fmi3_variables_c
 from .units import base_unit as _base_unit  # noqa: F401  (old import path)
 from .units import derivative_unit  # noqa: F401  (old import path)
 
@@ -80,6 +80,7 @@ def _for_version(files: dict[str, str], xml: str, ident: str, c_files: list[str]
     if fmi_version == 2:
         return xml
     files["buildDescription.xml"] = build_description(ident, c_files)
+    files["fmi3_variables.h"] = fmi3_variables_c(xml)  # FMI 3 arrays -> core vrs (fmi3.c)
     return fmi3_model_description(xml)
 
 

@@ -1,8 +1,9 @@
 /* FMI 3.0 API (Model Exchange and Co-Simulation) on top of the same version-neutral core as
  * fmi2.c (runtime.c / runtime.h), the way the Modelica Reference-FMUs keep fmi2Functions.c and
- * fmi3Functions.c over one model. Every variable of the models is a Float64 (the core's Real);
- * the other types, clocks, Scheduled Execution, configuration mode and adjoint derivatives are
- * answered with fmi3Error and a log message. State machine and argument checks follow FMI 3.0.2;
+ * fmi3Functions.c over one model. Variables are Float64, Int32 or Boolean (over the core's
+ * doubles), scalars or arrays (fmi3_variables.h maps each FMI 3 value reference to the core
+ * value references of its elements); the other types, clocks, Scheduled Execution,
+ * configuration mode and adjoint derivatives are answered with fmi3Error and a log message. State machine and argument checks follow FMI 3.0.2;
  * a violation returns fmi3Error, logs why and moves the instance to the error state. */
 #include <math.h>
 #include <stdio.h>
@@ -11,6 +12,19 @@
 
 #include "fmi3Functions.h"
 #include "runtime.h"
+
+/* The FMI 3 variables over the core's value references (generated per FMU by
+ * fmu_build/model_description3.py): an array variable's value reference is its first
+ * element's, its elements are core value references, row-major. */
+typedef struct {
+    unsigned vr;
+    int type; /* T_FLOAT64, T_INT32, T_BOOLEAN */
+    unsigned n;
+    unsigned offset; /* into rt_fmi3_elements */
+    const char* name;
+} rt_fmi3_variable;
+enum { T_FLOAT64 = 0, T_INT32 = 1, T_BOOLEAN = 2 };
+#include "fmi3_variables.h"
 
 typedef struct {
     rt_instance S; /* first, so that rt_instance* and Fmi3Instance* convert */
@@ -102,12 +116,50 @@ static const char* kind_name(rt_var_kind k) {
     }
 }
 
-/* Every variable is a scalar: one value per value reference. */
-static fmi3Status check_values(rt_instance* S, const char* f, size_t nvr, size_t nValues) {
-    if (nvr != nValues)
-        return ERR(S, "%s: nValues = %lu must equal nValueReferences = %lu (all variables are "
-                   "scalars)", f, (unsigned long)nValues, (unsigned long)nvr);
+static const char* const type_names[] = {"Float64", "Int32", "Boolean"};
+
+/* The FMI 3 variable of value reference vr, or NULL. */
+static const rt_fmi3_variable* variable3(unsigned vr) {
+    int k;
+    if (vr >= RT_FMI3_N_CORE_VR) return NULL;
+    k = rt_fmi3_index[vr];
+    return k < 0 ? NULL : &rt_fmi3_variables[k];
+}
+
+/* Checks the value references of a call (each an FMI 3 variable; of the function's type when
+ * type >= 0) and that nValues is the number of their elements; logs and fails otherwise. */
+static fmi3Status count_values(rt_instance* S, const char* f, const fmi3ValueReference vr[],
+                               size_t nvr, size_t nValues, int type, const char* what) {
+    size_t k, total = 0;
+    if (nvr > 0 && !vr) return ERR(S, "%s: argument vr must not be NULL", f);
+    for (k = 0; k < nvr; k++) {
+        const rt_fmi3_variable* v = variable3(vr[k]);
+        if (!v) {
+            if (vr[k] < RT_FMI3_N_CORE_VR)
+                return ERR(S, "%s: value reference %u (%s) is an element of an array variable, "
+                           "not a variable of the FMI 3 model description", f, (unsigned)vr[k],
+                           rt_var_name(S->m, vr[k]));
+            return ERR(S, "%s: unknown value reference %u", f, (unsigned)vr[k]);
+        }
+        if (type >= 0 && v->type != type)
+            return ERR(S, "%s: %s (vr %u) is a %s variable, not %s", f, v->name, (unsigned)vr[k],
+                       type_names[v->type], type_names[type]);
+        total += v->n;
+    }
+    if (total != nValues)
+        return ERR(S, "%s: %s = %lu, but the %lu value references have %lu values (array "
+                   "variables count all their elements)", f, what, (unsigned long)nValues,
+                   (unsigned long)nvr, (unsigned long)total);
     return fmi3OK;
+}
+
+/* The name of continuous state k (the core's order), for messages. */
+static const char* state_name(const rt_model* m, int k) {
+    unsigned vr, n = rt_n_vr(m);
+    int i;
+    for (vr = 0; vr < n; vr++)
+        if (rt_classify(m, vr, &i) == V_X && i == k) return rt_var_name(m, vr);
+    return "?";
 }
 
 /* A runtime status as the FMI 3.0 status (numerically equal): RT_DISCARD leaves the instance
@@ -345,72 +397,109 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 /* ---------------------------------------------------------------- get / set */
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Float64 values[], size_t nValues) {
-    size_t k;
-    int i, st;
-    BEGIN(fmi3GetFloat64, READABLE, ANY_TYPE)
-    if (check_values(S, "fmi3GetFloat64", nvr, nValues) != fmi3OK) return fmi3Error;
-    if (nvr == 0) return fmi3OK;
-    NOT_NULL(vr, "fmi3GetFloat64")
-    NOT_NULL(values, "fmi3GetFloat64")
+/* Get of any type: the core's values (doubles) converted to the type of the call. */
+static fmi3Status get_values(fmi3Instance instance, const char* F, int type,
+                             const fmi3ValueReference vr[], size_t nvr, void* values,
+                             size_t nValues) {
+    size_t k, j, pos = 0;
+    int st;
+    double x;
+    BEGIN(F, READABLE, ANY_TYPE)
+    if (count_values(S, F, vr, nvr, nValues, type, "nValues") != fmi3OK) return fmi3Error;
+    if (nValues == 0) return fmi3OK;
+    NOT_NULL(values, F)
     for (k = 0; k < nvr; k++) {
-        if (rt_classify(S->m, vr[k], &i) == V_UNKNOWN)
-            return ERR(S, "fmi3GetFloat64: unknown value reference %u", (unsigned)vr[k]);
-        st = rt_get_real(S, vr[k], &values[k]);
-        if (st != RT_OK) return status_of(S, st);
+        const rt_fmi3_variable* v = variable3(vr[k]);
+        for (j = 0; j < v->n; j++, pos++) {
+            st = rt_get_real(S, rt_fmi3_elements[v->offset + j], &x);
+            if (st != RT_OK) return status_of(S, st);
+            if (type == T_FLOAT64) ((fmi3Float64*)values)[pos] = x;
+            else if (type == T_INT32) ((fmi3Int32*)values)[pos] = (fmi3Int32)x;
+            else ((fmi3Boolean*)values)[pos] = x != 0.0;
+        }
     }
     return fmi3OK;
 }
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues) {
-    size_t k;
-    int i;
-    BEGIN(fmi3SetFloat64, WRITABLE, ANY_TYPE)
-    if (check_values(S, "fmi3SetFloat64", nvr, nValues) != fmi3OK) return fmi3Error;
-    if (nvr == 0) return fmi3OK;
-    NOT_NULL(vr, "fmi3SetFloat64")
-    NOT_NULL(values, "fmi3SetFloat64")
-    /* check everything first so that a rejected call changes nothing */
-    for (k = 0; k < nvr; k++) {
-        rt_var_kind kind = rt_classify(S->m, vr[k], &i);
-        const char* name = rt_var_name(S->m, vr[k]);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "fmi3SetFloat64: unknown value reference %u", (unsigned)vr[k]);
-        if (kind != V_U && kind != V_P && kind != V_STEP)
-            return ERR(S, "fmi3SetFloat64: %s (vr %u) is %s and cannot be set", name,
-                       (unsigned)vr[k], kind_name(kind));
-        if (!isfinite(values[k]))
-            return ERR(S, "fmi3SetFloat64: %s = %g (vr %u) is not finite", name, values[k],
-                       (unsigned)vr[k]);
-        if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
-            return ERR(S, "fmi3SetFloat64: parameter %s (vr %u) is fixed and cannot be set in %s",
-                       name, (unsigned)vr[k], mode_name(S->mode));
-        if (kind == V_STEP && rt_check_step(S, values[k]) != RT_OK) return fail(S);
-    }
-    for (k = 0; k < nvr; k++) {
-        switch (rt_classify(S->m, vr[k], &i)) {
-        case V_U: S->u[i] = values[k]; break;
-        case V_P:
-            S->p[i] = values[k];
-            S->x0_pending = 1;
-            break;
-        case V_STEP: S->h = values[k]; break;
-        default: break;
+static double value_at(int type, const void* values, size_t pos) {
+    if (type == T_FLOAT64) return ((const fmi3Float64*)values)[pos];
+    if (type == T_INT32) return (double)((const fmi3Int32*)values)[pos];
+    return ((const fmi3Boolean*)values)[pos] ? 1.0 : 0.0;
+}
+
+/* Set of any type into the core's doubles; everything is checked first, so that a rejected
+ * call changes nothing. */
+static fmi3Status set_values(fmi3Instance instance, const char* F, int type,
+                             const fmi3ValueReference vr[], size_t nvr, const void* values,
+                             size_t nValues) {
+    size_t k, j, pos;
+    int i, pass;
+    BEGIN(F, WRITABLE, ANY_TYPE)
+    if (count_values(S, F, vr, nvr, nValues, type, "nValues") != fmi3OK) return fmi3Error;
+    if (nValues == 0) return fmi3OK;
+    NOT_NULL(values, F)
+    for (pass = 0; pass < 2; pass++) {
+        for (k = 0, pos = 0; k < nvr; k++) {
+            const rt_fmi3_variable* v = variable3(vr[k]);
+            for (j = 0; j < v->n; j++, pos++) {
+                unsigned e = rt_fmi3_elements[v->offset + j];
+                double x = value_at(type, values, pos);
+                rt_var_kind kind = rt_classify(S->m, e, &i);
+                const char* name = rt_var_name(S->m, e);
+                if (pass == 1) {
+                    if (kind == V_U) S->u[i] = x;
+                    else if (kind == V_P) {
+                        S->p[i] = x;
+                        S->x0_pending = 1;
+                    } else if (kind == V_STEP) S->h = x;
+                    continue;
+                }
+                if (kind != V_U && kind != V_P && kind != V_STEP)
+                    return ERR(S, "%s: %s (vr %u) is %s and cannot be set", F, name,
+                               (unsigned)vr[k], kind_name(kind));
+                if (!isfinite(x))
+                    return ERR(S, "%s: %s = %g (vr %u) is not finite", F, name, x,
+                               (unsigned)vr[k]);
+                if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
+                    return ERR(S, "%s: parameter %s (vr %u) is fixed and cannot be set in %s", F,
+                               name, (unsigned)vr[k], mode_name(S->mode));
+                if (kind == V_STEP && rt_check_step(S, x) != RT_OK) return fail(S);
+            }
         }
     }
     rt_invalidate(S);
     return fmi3OK;
 }
 
-/* The models have only Float64 variables: any value reference of another type is unknown. */
+#define GETTER(F, T, TYPE)                                                                  \
+    fmi3Status F(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,          \
+                 T values[], size_t nValues) {                                               \
+        return get_values(instance, #F, TYPE, vr, nvr, values, nValues);                    \
+    }
+#define SETTER(F, T, TYPE)                                                                  \
+    fmi3Status F(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,          \
+                 const T values[], size_t nValues) {                                         \
+        return set_values(instance, #F, TYPE, vr, nvr, values, nValues);                    \
+    }
+
+GETTER(fmi3GetFloat64, fmi3Float64, T_FLOAT64)
+GETTER(fmi3GetInt32, fmi3Int32, T_INT32)
+GETTER(fmi3GetBoolean, fmi3Boolean, T_BOOLEAN)
+SETTER(fmi3SetFloat64, fmi3Float64, T_FLOAT64)
+SETTER(fmi3SetInt32, fmi3Int32, T_INT32)
+SETTER(fmi3SetBoolean, fmi3Boolean, T_BOOLEAN)
+
+/* The models have no variables of the other types: any value reference is of another type. */
 #define NO_VARIABLES(F, MASK)                                                            \
     BEGIN(F, MASK, ANY_TYPE)                                                             \
     (void)values;                                                                        \
     (void)nValues;                                                                       \
     if (nvr == 0) return fmi3OK;                                                         \
     NOT_NULL(vr, #F)                                                                     \
+    if (variable3(vr[0]))                                                                \
+        return ERR(S, "%s: %s (vr %u) is a %s variable (the model has no variables of this " \
+                   "type)", #F, variable3(vr[0])->name, (unsigned)vr[0],                  \
+                   type_names[variable3(vr[0])->type]);                                  \
     return ERR(S, "%s: unknown value reference %u (the model has no variables of this type)", \
                #F, (unsigned)vr[0]);
 
@@ -430,22 +519,18 @@ NO_GET(fmi3GetInt8, fmi3Int8, READABLE)
 NO_GET(fmi3GetUInt8, fmi3UInt8, READABLE)
 NO_GET(fmi3GetInt16, fmi3Int16, READABLE)
 NO_GET(fmi3GetUInt16, fmi3UInt16, READABLE)
-NO_GET(fmi3GetInt32, fmi3Int32, READABLE)
 NO_GET(fmi3GetUInt32, fmi3UInt32, READABLE)
 NO_GET(fmi3GetInt64, fmi3Int64, READABLE)
 NO_GET(fmi3GetUInt64, fmi3UInt64, READABLE)
-NO_GET(fmi3GetBoolean, fmi3Boolean, READABLE)
 NO_GET(fmi3GetString, fmi3String, READABLE)
 NO_SET(fmi3SetFloat32, fmi3Float32, WRITABLE)
 NO_SET(fmi3SetInt8, fmi3Int8, WRITABLE)
 NO_SET(fmi3SetUInt8, fmi3UInt8, WRITABLE)
 NO_SET(fmi3SetInt16, fmi3Int16, WRITABLE)
 NO_SET(fmi3SetUInt16, fmi3UInt16, WRITABLE)
-NO_SET(fmi3SetInt32, fmi3Int32, WRITABLE)
 NO_SET(fmi3SetUInt32, fmi3UInt32, WRITABLE)
 NO_SET(fmi3SetInt64, fmi3Int64, WRITABLE)
 NO_SET(fmi3SetUInt64, fmi3UInt64, WRITABLE)
-NO_SET(fmi3SetBoolean, fmi3Boolean, WRITABLE)
 NO_SET(fmi3SetString, fmi3String, WRITABLE)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -596,52 +681,55 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
     const char* F = "fmi3GetDirectionalDerivative";
-    size_t k;
+    size_t k, j, pos;
     int i;
     BEGIN(fmi3GetDirectionalDerivative, READABLE, ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
-    if (nSeed != nKnowns || nSensitivity != nUnknowns)
-        return ERR(S, "%s: nSeed = %lu and nSensitivity = %lu must equal nKnowns = %lu and "
-                   "nUnknowns = %lu (all variables are scalars)", F, (unsigned long)nSeed,
-                   (unsigned long)nSensitivity, (unsigned long)nKnowns,
-                   (unsigned long)nUnknowns);
-    if (nUnknowns == 0) return fmi3OK;
-    NOT_NULL(unknowns, F)
+    /* array variables count all their elements in nSeed and nSensitivity */
+    if (count_values(S, F, knowns, nKnowns, nSeed, T_FLOAT64, "nSeed") != fmi3OK ||
+        count_values(S, F, unknowns, nUnknowns, nSensitivity, T_FLOAT64, "nSensitivity") != fmi3OK)
+        return fmi3Error;
+    if (nSensitivity == 0) return fmi3OK;
     NOT_NULL(sensitivity, F)
-    if (nKnowns > 0) {
-        NOT_NULL(knowns, F)
-        NOT_NULL(seed, F)
-    }
+    if (nSeed > 0) NOT_NULL(seed, F)
     for (i = 0; i < S->m->nx; i++) S->dx[i] = 0.0;
     for (i = 0; i < S->m->nu; i++) S->du[i] = 0.0;
-    for (k = 0; k < nKnowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, knowns[k], &i);
-        if (!isfinite(seed[k]))
-            return ERR(S, "%s: seed %g for %s is not finite", F, seed[k],
-                       rt_var_name(S->m, knowns[k]));
-        if (kind == V_X) S->dx[i] += seed[k];
-        else if (kind == V_U) S->du[i] += seed[k];
-        else if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)knowns[k]);
-        else
-            return ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
-                       rt_var_name(S->m, knowns[k]), (unsigned)knowns[k]);
+    for (k = 0, pos = 0; k < nKnowns; k++) {
+        const rt_fmi3_variable* v = variable3(knowns[k]);
+        for (j = 0; j < v->n; j++, pos++) {
+            unsigned e = rt_fmi3_elements[v->offset + j];
+            rt_var_kind kind = rt_classify(S->m, e, &i);
+            if (!isfinite(seed[pos]))
+                return ERR(S, "%s: seed %g for %s is not finite", F, seed[pos],
+                           rt_var_name(S->m, e));
+            if (kind == V_X) S->dx[i] += seed[pos];
+            else if (kind == V_U) S->du[i] += seed[pos];
+            else
+                return ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
+                           rt_var_name(S->m, e), (unsigned)knowns[k]);
+        }
     }
     for (k = 0; k < nUnknowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, unknowns[k], &i);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)unknowns[k]);
-        if (kind != V_DX && kind != V_Y && kind != V_X)
-            return ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
-                       rt_var_name(S->m, unknowns[k]), (unsigned)unknowns[k]);
+        const rt_fmi3_variable* v = variable3(unknowns[k]);
+        for (j = 0; j < v->n; j++) {
+            unsigned e = rt_fmi3_elements[v->offset + j];
+            rt_var_kind kind = rt_classify(S->m, e, &i);
+            if (kind != V_DX && kind != V_Y && kind != V_X)
+                return ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
+                           rt_var_name(S->m, e), (unsigned)unknowns[k]);
+        }
     }
     if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return fail(S);
-    for (k = 0; k < nUnknowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, unknowns[k], &i);
-        sensitivity[k] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
-        if (!isfinite(sensitivity[k]))
-            return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
-                       rt_var_name(S->m, unknowns[k]), sensitivity[k]);
+    for (k = 0, pos = 0; k < nUnknowns; k++) {
+        const rt_fmi3_variable* v = variable3(unknowns[k]);
+        for (j = 0; j < v->n; j++, pos++) {
+            unsigned e = rt_fmi3_elements[v->offset + j];
+            rt_var_kind kind = rt_classify(S->m, e, &i);
+            sensitivity[pos] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
+            if (!isfinite(sensitivity[pos]))
+                return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
+                           rt_var_name(S->m, e), sensitivity[pos]);
+        }
     }
     return fmi3OK;
 }
@@ -804,8 +892,8 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[],
     NOT_NULL(x, "fmi3SetContinuousStates")
     for (k = 0; k < nx; k++)
         if (!isfinite(x[k]))
-            return ERR(S, "fmi3SetContinuousStates: %s = %g is not finite", S->m->names[1 + k],
-                       x[k]);
+            return ERR(S, "fmi3SetContinuousStates: %s = %g is not finite",
+                       state_name(S->m, (int)k), x[k]);
     memcpy(S->x, x, nx * sizeof(double));
     rt_invalidate(S);
     return fmi3OK;

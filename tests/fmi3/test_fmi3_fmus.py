@@ -4,6 +4,7 @@ same steps), directional derivatives, FMU state serialization, bad calls."""
 
 from __future__ import annotations
 
+import ctypes
 import functools
 
 import numpy as np
@@ -14,6 +15,8 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
 
+from cosim.resolve import element_names
+
 from .conftest import SLOW_PLANTS
 
 PLANTS = ["SphericalPendulumRobot", "SphericalPendulumCartesian",
@@ -21,8 +24,8 @@ PLANTS = ["SphericalPendulumRobot", "SphericalPendulumCartesian",
 CONTROLLERS = ["Sensors", "CascadeStabilizer", "Supervisor", "Disturbance", "SwingUpLQR",
                "SwingUpLQRExperiment"]
 STOP, STEP = 0.05, 1e-3
-# fmpy's Model Exchange Euler steps at the output interval; at 1 ms it diverges on the stiff
-# elastic plant (K = 15000 N m/rad) at 0.039 s in both versions: compare up to 0.03 s there
+# explicit Euler at 1 ms diverges on the stiff elastic plant (K = 15000 N m/rad) at about
+# 0.039 s in both versions: compare up to 0.03 s there
 ME_STOP = {"SphericalPendulumRobotElastic": 0.03}
 
 
@@ -31,34 +34,99 @@ def _unzipped(path) -> str:
     return extract(str(path))
 
 
-def _inputs(md, stop: float = STOP) -> np.ndarray:
-    """The same smooth input signal for both versions: start + 0.1 sin(2 pi (k+1) 7 t)."""
-    ins = [v for v in md.modelVariables if v.causality == "input"]
-    t = np.arange(0.0, stop + STEP / 2, STEP)
-    sig = np.zeros(len(t), dtype=[("time", float)] + [(v.name, float) for v in ins])
-    sig["time"] = t
-    for k, v in enumerate(ins):
-        sig[v.name] = float(v.start or 0.0) + 0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t)
-    return sig
+def _scalars(md) -> list[tuple[str, object, int]]:
+    """(scalar name, variable, element index) of every scalar: FMI 3 array elements row-major
+    under the structured names the FMI 2 FMU uses (q -> q[1] .. q[9])."""
+    return [(n, v, i) for v in md.modelVariables
+            for i, n in enumerate(element_names(v.name, getattr(v, "shape", ()) or ()))]
 
 
-def _recorded(md) -> list[str]:
-    return [v.name for v in md.modelVariables
-            if v.causality == "output" or (v.causality == "local" and "der(" not in v.name)]
+def _signal(k: int, start, t: float) -> float:
+    """The same smooth input for both versions: start + 0.1 sin(2 pi (k+1) 7 t), k = the
+    scalar's position among the FMI 2 inputs."""
+    return float(start or 0.0) + 0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t)
 
 
-def _simulate(path, fmi_type: str, stop: float = STOP):
+class _Io:
+    """Inputs set and values read by scalar name, through whole FMI 3 array variables."""
+
+    def __init__(self, fmu, md, names: list[str]):
+        self.fmu, self.v3 = fmu, md.fmiVersion == "3.0"
+        scal = {n: (v, i) for n, v, i in _scalars(md)}
+        self.vars = list(dict.fromkeys(scal[n][0] for n in names))
+        self.vrs = [v.valueReference for v in self.vars]
+        flat = [(v.name, i) for v in self.vars for i in range(int(np.prod(getattr(v, "shape", ()) or ())))]
+        self.pos = [flat.index((scal[n][0].name, scal[n][1])) for n in names]
+        self.n = len(flat)
+
+    def get(self) -> np.ndarray:
+        vals = self.fmu.getFloat64(self.vrs, self.n) if self.v3 else self.fmu.getReal(self.vrs)
+        return np.asarray(vals)[self.pos]
+
+    def set(self, values) -> None:
+        buf = np.zeros(self.n)
+        buf[self.pos] = values
+        (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)(self.vrs, list(buf))
+
+
+def _simulate(path, fmi_type: str, stop: float = STOP) -> dict[str, np.ndarray]:
+    """Inputs set, then outputs and locals recorded at every t_k = k STEP; Co-Simulation:
+    doStep, Model Exchange: explicit Euler at STEP. Driven through fmpy's FMU classes
+    (fmpy's simulate_fmu cannot feed FMI 3 array inputs of different lengths: its Input
+    stacks all Float64 signals into one array)."""
+    from fmpy.fmi2 import FMU2Model
+
     d = _unzipped(path)
     md = read_model_description(d)
-    kw = dict(solver="Euler", step_size=STEP) if fmi_type == "ModelExchange" else {}
-    return simulate_fmu(d, fmi_type=fmi_type, stop_time=stop, output_interval=STEP,
-                        input=_inputs(md, stop), output=_recorded(md), **kw)
+    v3 = md.fmiVersion == "3.0"
+    iface = md.coSimulation if fmi_type == "CoSimulation" else md.modelExchange
+    cls = {(True, "CoSimulation"): FMU3Slave, (True, "ModelExchange"): FMU3Model,
+           (False, "CoSimulation"): FMU2Slave, (False, "ModelExchange"): FMU2Model}[v3, fmi_type]
+    fmu = cls(guid=md.guid, unzipDirectory=d, modelIdentifier=iface.modelIdentifier,
+              instanceName="run")
+    fmu.instantiate()
+    if v3:
+        fmu.enterInitializationMode(startTime=0.0)
+    else:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    scal = _scalars(md)
+    ins = [(n, v, i) for n, v, i in scal if v.causality == "input"]
+    starts = [(v.start.split()[i] if v3 and v.start else v.start) for _, v, i in ins]
+    rec = [n for n, v, _ in scal
+           if v.causality == "output" or (v.causality == "local" and "der(" not in n)]
+    i_in, i_rec = _Io(fmu, md, [n for n, _, _ in ins]), _Io(fmu, md, rec)
+    me = fmi_type == "ModelExchange"
+    if me:
+        fmu.enterContinuousTimeMode()
+        nx = md.numberOfContinuousStates
+        x, dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
+        fmu.getContinuousStates(x, nx)
+    out = []
+    for k in range(round(stop / STEP) + 1):
+        t = k * STEP
+        if ins:
+            i_in.set([_signal(j, s0, t) for j, s0 in enumerate(starts)])
+        out.append(i_rec.get())
+        if me:
+            (fmu.getContinuousStateDerivatives if v3 else fmu.getDerivatives)(dx, nx)
+            for j in range(nx):
+                x[j] += STEP * dx[j]
+            fmu.setTime(t + STEP)
+            fmu.setContinuousStates(x, nx)
+        else:
+            fmu.doStep(t, STEP)
+    fmu.terminate()
+    fmu.freeInstance()
+    out = np.array(out)
+    return {n: out[:, j] for j, n in enumerate(rec)}
 
 
 def _compare(r3, r2, stop: float = STOP):
-    assert r3.dtype.names == r2.dtype.names
-    assert len(r3) == len(r2) == round(stop / STEP) + 1
-    for name in r2.dtype.names:
+    assert list(r3) == list(r2)
+    for name in r2:
+        assert len(r3[name]) == len(r2[name]) == round(stop / STEP) + 1
         np.testing.assert_allclose(r3[name], r2[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
@@ -83,22 +151,78 @@ def test_fmpy_validates_the_fmi3_fmu_and_its_variables_equal_the_fmi2_ones(fmu3,
     assert (md3.fmiVersion, md2.fmiVersion) == ("3.0", "2.0")
     assert (md3.modelExchange is not None) == (md2.modelExchange is not None) == (name not in CONTROLLERS)
     assert md3.coSimulation is not None
-    fields = ("name", "valueReference", "causality", "variability", "initial", "unit", "min",
-              "max", "start", "description")
-    rows3 = [tuple(getattr(v, f) for f in fields) for v in md3.modelVariables]
-    rows2 = [tuple(getattr(v, f) for f in fields) for v in md2.modelVariables]
-    assert rows3 == rows2
+    # element by element, the FMI 3 variables are the FMI 2 scalars (names, attributes, starts)
+    fields = ("causality", "variability", "initial", "unit", "min", "max")
+    s3, s2 = _scalars(md3), _scalars(md2)
+    rows3 = {n: (*(getattr(v, f) for f in fields), v.start.split()[i] if v.start else None)
+             for n, v, i in s3}
+    rows2 = {n: (*(getattr(v, f) for f in fields), v.start) for n, v, _ in s2}
+    assert rows3 == rows2 and len(rows3) == len(s3)  # (interleaved families, e.g. m, com, I,
+    # are listed at their first element: the order of the scalars may differ)
     assert all(v.type == "Float64" for v in md3.modelVariables)
-    # the derivative attribute names the same state (FMI 3 by value reference)
-    der3 = {v.name: v.derivative.name for v in md3.modelVariables if v.derivative}
+    vr2 = {v.name: v.valueReference for v in md2.modelVariables}
+    for n, v, i in s3:
+        if i == 0:  # an FMI 3 variable's value reference is its first element's FMI 2 one
+            assert v.valueReference == vr2[n]
+        if not v.shape:
+            assert v.description == md2.modelVariables[list(vr2).index(n)].description
+    # arrays where the family is complete; scalars where it is not (Cartesian: q[8], q[9] only)
+    shapes = {v.name: v.shape for v in md3.modelVariables if v.shape}
+    if name == "SphericalPendulumRobot":
+        assert shapes["q"] == shapes["der(q)"] == (9,) and shapes["com"] == (9, 3)
+        assert shapes["tau"] == (7,)
+    if name == "SphericalPendulumCartesian":
+        assert "q" not in shapes and {"q[8]", "q[9]", "der(q[8])"} <= {v.name for v in md3.modelVariables}
+        assert shapes["r"] == shapes["der(r)"] == (3,)
+    if name == "CascadeStabilizer":  # e_z[1..3] in m, e_z[4..6] dimensionless: no one unit
+        assert "e_z" not in shapes and shapes["q_meas"] == (9,)
+    assert len(shapes) > 0
+    # the derivative attribute names the same state, element by element
+    owner3 = {n: (v, i) for n, v, i in s3}
+    der3 = {n: element_names(v.derivative.name, v.derivative.shape)[i]
+            for n, v, i in s3 if v.derivative}
     der2 = {v.name: v.derivative.name for v in md2.modelVariables if v.derivative}
     assert der3 == der2 and (len(der3) > 0) == (name not in CONTROLLERS)
-    # same dependency structure
-    deps = lambda us: sorted((u.variable.name, tuple(sorted(d.name for d in (u.dependencies or []))))
-                             for u in us)
-    assert deps(md3.outputs) == deps(md2.outputs)
-    assert deps(md3.derivatives) == deps(md2.derivatives)
-    assert deps(md3.initialUnknowns) == deps(md2.initialUnknowns)
+    # FMI 3 dependencies are between whole variables: the union of the elements' FMI 2 ones
+    def deps3(us):
+        return {u.variable.name: sorted(d.name for d in u.dependencies or []) for u in us}
+
+    def deps2(us):
+        out = {}
+        for u in us:
+            dst = out.setdefault(owner3[u.variable.name][0].name, set())
+            dst.update(owner3[d.name][0].name for d in u.dependencies or [])
+        return {k: sorted(v) for k, v in out.items()}
+
+    assert deps3(md3.outputs) == deps2(md2.outputs)
+    assert deps3(md3.derivatives) == deps2(md2.derivatives)
+    assert deps3(md3.initialUnknowns) == deps2(md2.initialUnknowns)
+    # the continuous states keep the core's order (ContinuousStateDerivative, flattened)
+    flat = [n for u in md3.derivatives for n in element_names(u.variable.name, u.variable.shape)]
+    assert flat == [u.variable.name for u in md2.derivatives]
+
+
+def test_fmpy_simulate_fmu_runs_the_fmi3_fmu_with_array_inputs(fmu3, fmu2):
+    """fmpy's own simulate_fmu on an FMU whose inputs are arrays of one length (q, qd)."""
+    p3, p2 = fmu3("Sensors"), fmu2("Sensors")
+    t = np.arange(0.0, STOP + STEP / 2, STEP)
+    wave = np.array([0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t) for k in range(9)]).T
+    sig3 = np.zeros(len(t), dtype=[("time", float), ("q", float, (9,)), ("qd", float, (9,))])
+    sig2 = np.zeros(len(t), dtype=[("time", float)] + [(f"{b}[{k}]", float) for b in ("q", "qd")
+                                                         for k in range(1, 10)])
+    sig3["time"] = sig2["time"] = t
+    sig3["q"], sig3["qd"] = wave, 2 * wave
+    for k in range(9):
+        sig2[f"q[{k + 1}]"], sig2[f"qd[{k + 1}]"] = wave[:, k], 2 * wave[:, k]
+    r3 = simulate_fmu(_unzipped(p3), stop_time=STOP, output_interval=STEP, input=sig3,
+                      output=["q_meas", "qd_meas"])
+    r2 = simulate_fmu(_unzipped(p2), stop_time=STOP, output_interval=STEP, input=sig2,
+                      output=[f"{b}[{k}]" for b in ("q_meas", "qd_meas") for k in range(1, 10)])
+    assert r3["q_meas"].shape == (len(t), 9)
+    for k in range(9):
+        np.testing.assert_array_equal(r3["q_meas"][:, k], r2[f"q_meas[{k + 1}]"])
+        np.testing.assert_array_equal(r3["qd_meas"][:, k], r2[f"qd_meas[{k + 1}]"])
+    assert np.ptp(r3["qd_meas"]) > 0.1
 
 
 # ------------------------------------------------------------------ results equal FMI 2
@@ -110,7 +234,7 @@ def test_plant_results_equal_the_fmi2_fmu(fmu3, fmu2, name, fmi_type):
     stop = ME_STOP.get(name, STOP) if fmi_type == "ModelExchange" else STOP
     r3, r2 = _simulate(fmu3(name), fmi_type, stop), _simulate(fmu2(name), fmi_type, stop)
     _compare(r3, r2, stop)
-    moved = max(np.ptp(r2[n]) for n in r2.dtype.names if n != "time")
+    moved = max(np.ptp(r2[n]) for n in r2)
     assert moved > 1e-6  # the comparison is not between two constant records
 
 
@@ -159,10 +283,6 @@ def _slave2(path) -> FMU2Slave:
     return fmu
 
 
-def _vrs(md, pred) -> list[int]:
-    return [v.valueReference for v in md.modelVariables if pred(v)]
-
-
 def _status(call, *args) -> int:
     try:
         call(*args)
@@ -171,61 +291,85 @@ def _status(call, *args) -> int:
     return 0
 
 
+def _size(v) -> int:
+    return int(np.prod(v.shape)) if v.shape else 1
+
+
 def test_directional_derivatives_equal_the_fmi2_ones_and_finite_differences(fmu3, fmu2):
+    """Knowns and unknowns are FMI 3 array variables (q, qd, tau, F_ext -> der(q), der(qd),
+    r): the seed has one value per element, the sensitivity one per unknown element."""
     path3, path2 = fmu3("SphericalPendulumRobot"), fmu2("SphericalPendulumRobot")
-    md = read_model_description(str(path3))
-    states = _vrs(md, lambda v: v.causality in ("output", "local") and v.initial == "calculated"
-                  and "der(" not in v.name and v.variability == "continuous"
-                  and any(w.derivative is v for w in md.modelVariables))
-    ders = _vrs(md, lambda v: v.derivative is not None)
-    ins = _vrs(md, lambda v: v.causality == "input")
-    unknowns = ders + _vrs(md, lambda v: v.causality == "output" and v.valueReference not in states)
+    md3, md2 = read_model_description(str(path3)), read_model_description(str(path2))
+    var3 = {v.name: v for v in md3.modelVariables}
+    vr2 = {v.name: v.valueReference for v in md2.modelVariables}
+    states = [var3["q"], var3["qd"]]
+    ins = [v for v in md3.modelVariables if v.causality == "input"]
+    unknowns = [var3["der(q)"], var3["der(qd)"], var3["r"]]
+    assert all(v.shape for v in states + ins + unknowns)
+    # the same knowns and unknowns as FMI 2 scalars, element by element
+    known2 = [vr2[n] for v in states + ins for n in element_names(v.name, v.shape)]
+    unknown2 = [vr2[n] for v in unknowns for n in element_names(v.name, v.shape)]
+    knowns = states + ins
+    kvr, uvr = [v.valueReference for v in knowns], [v.valueReference for v in unknowns]
+    nk, nu = sum(map(_size, knowns)), sum(map(_size, unknowns))
     f3, f2 = _slave3(path3), _slave2(path2)
     rng = np.random.default_rng(1)
-    tau = list(rng.uniform(-3, 3, len(ins)))
-    for f, set_ in ((f3, f3.setFloat64), (f2, f2.setReal)):
-        set_(ins, tau)
-        for k in range(20):
-            f.doStep(k * STEP, STEP)
-    knowns = states + ins
-    jac3 = np.empty((len(unknowns), len(knowns)))
-    for j, k in enumerate(knowns):  # seed by seed, as CVODE-type importers ask
-        d3 = f3.getDirectionalDerivative(unknowns, [k], [1.0])
-        d2 = f2.getDirectionalDerivative(unknowns, [k], [1.0])
+    tau = list(rng.uniform(-3, 3, sum(map(_size, ins))))
+    f3.setFloat64([v.valueReference for v in ins], tau)
+    f2.setReal([vr2[n] for v in ins for n in element_names(v.name, v.shape)], tau)
+    for k in range(20):
+        f3.doStep(k * STEP, STEP)
+        f2.doStep(k * STEP, STEP)
+    jac3 = np.empty((nu, nk))
+    for j in range(nk):  # seed by seed, as CVODE-type importers ask
+        seed = np.zeros(nk)
+        seed[j] = 1.0
+        d3 = f3.getDirectionalDerivative(uvr, kvr, list(seed), nu)
+        d2 = f2.getDirectionalDerivative(unknown2, [known2[j]], [1.0])
         assert list(d3) == list(d2)  # bit for bit: the same core answers both
         jac3[:, j] = d3
+    # all seeds at once: J times the seed (the core adds the seeds of every known)
+    seed = rng.normal(size=nk)
+    np.testing.assert_allclose(f3.getDirectionalDerivative(uvr, kvr, list(seed), nu), jac3 @ seed,
+                               rtol=1e-12, atol=1e-12)
     # an independent check of one column: central differences of der(x) in the input tau[1]
     h = 1e-6
-    col = knowns.index(ins[0])
-    x0 = f3.getFloat64(ins)
+    col = sum(map(_size, states))
+    in_vr = [v.valueReference for v in ins]
+    u0 = f3.getFloat64(in_vr, len(tau))
     vals = []
-    for s in (+1, -1):
-        u = list(x0); u[0] += s * h
-        f3.setFloat64(ins, u)
-        vals.append(np.array(f3.getFloat64(unknowns)))
-    f3.setFloat64(ins, x0)
+    for sgn in (+1, -1):
+        u = list(u0)
+        u[0] += sgn * h
+        f3.setFloat64(in_vr, u)
+        vals.append(np.array(f3.getFloat64(uvr, nu)))
+    f3.setFloat64(in_vr, u0)
     np.testing.assert_allclose(jac3[:, col], (vals[0] - vals[1]) / (2 * h), rtol=1e-5, atol=1e-6)
     assert np.abs(jac3[:, col]).max() > 1e-3
     for f in (f3, f2):
-        f.terminate(); f.freeInstance()
+        f.terminate()
+        f.freeInstance()
 
 
 @pytest.mark.parametrize("name", ["SphericalPendulumRobot", "CascadeStabilizer"])
 def test_fmu_state_serialization_round_trip_reproduces_the_continuation(fmu3, name):
     path = fmu3(name)
     md = read_model_description(str(path))
-    ins = _vrs(md, lambda v: v.causality == "input")
-    outs = _vrs(md, lambda v: v.causality == "output")
+    ins = [v for v in md.modelVariables if v.causality == "input"]
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    in_vr, out_vr = [v.valueReference for v in ins], [v.valueReference for v in outs]
+    n_out = sum(map(_size, outs))
+    start = [float(x) for v in ins for x in (v.start.split() if v.start else ["0"] * _size(v))]
     fmu = _slave3(path)
     rng = np.random.default_rng(0)
-    sig = [list(np.array([float(v.start or 0.0) for v in md.modelVariables if v.causality == "input"])
-                + rng.uniform(-0.1, 0.1, len(ins))) for _ in range(60)]
+    sig = [list(np.array(start) + rng.uniform(-0.1, 0.1, len(start))) for _ in range(60)]
 
     def run(k0, k1):
         out = []
         for k in range(k0, k1):
-            fmu.setFloat64(ins, sig[k]); fmu.doStep(k * STEP, STEP)
-            out.append(fmu.getFloat64(outs))
+            fmu.setFloat64(in_vr, sig[k])
+            fmu.doStep(k * STEP, STEP)
+            out.append(fmu.getFloat64(out_vr, n_out))
         return np.array(out)
 
     run(0, 30)
@@ -238,7 +382,8 @@ def test_fmu_state_serialization_round_trip_reproduces_the_continuation(fmu3, na
     assert fmu.getFloat64([0]) == [pytest.approx(30 * STEP, abs=1e-15)]  # time came back
     again = run(30, 60)
     fmu.freeFMUState(restored)
-    fmu.terminate(); fmu.freeInstance()
+    fmu.terminate()
+    fmu.freeInstance()
     assert np.array_equal(first, again) and np.ptp(first) > 0
 
 
@@ -248,16 +393,17 @@ def test_fmu_state_serialization_round_trip_reproduces_the_continuation(fmu3, na
 def test_bad_calls_return_fmi3error_with_a_log_message(fmu3):
     path = fmu3("SphericalPendulumRobot")
     md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    n_vr = len(md.modelVariables)
+    var = {v.name: v for v in md.modelVariables}
+    vr = {n: v.valueReference for n, v in var.items()}
+    n_vr = 1 + max(vr.values()) + sum(_size(v) - 1 for v in md.modelVariables)
 
     log = _Log()
     f = _slave3(path, log)
-    assert _status(f.setFloat64, [vr["q[1]"]], [0.5]) == 3
-    assert "fmi3SetFloat64: q[1]" in log.text() and "cannot be set" in log.text()
+    assert _status(f.setFloat64, [vr["q"]], [0.5] * 9) == 3
+    assert "fmi3SetFloat64: q[1] (vr 1) is a state and cannot be set" in log.text()
 
     log = _Log(); f = _slave3(path, log)
-    assert _status(f.setFloat64, [vr["tau[2]"]], [float("nan")]) == 3
+    assert _status(f.setFloat64, [vr["tau"]], [0.0, float("nan")] + [0.0] * 5) == 3
     assert "tau[2] = nan" in log.text()
 
     log = _Log(); f = _slave3(path, log)
@@ -274,17 +420,37 @@ def test_bad_calls_return_fmi3error_with_a_log_message(fmu3):
     assert _status(f.doStep, 0.0, STEP) == 3  # the instance is now in the error state
     assert "must not be called in state error" in log.text()
 
+    # arrays: nValues counts every element of every array variable
+    for n_values in (1, 8, 10):
+        log = _Log(); f = _slave3(path, log)
+        assert _status(f.getFloat64, [vr["q"]], n_values) == 3
+        assert (f"fmi3GetFloat64: nValues = {n_values}, but the 1 value references have 9 "
+                "values") in log.text()
     log = _Log(); f = _slave3(path, log)
-    assert _status(f.getFloat64, [vr["q[1]"]], 2) == 3  # nValues != nValueReferences
-    assert "nValues = 2 must equal nValueReferences = 1" in log.text()
+    assert _status(f.setFloat64, [vr["tau"], vr["F_ext"]], [0.0] * 7) == 3
+    assert "fmi3SetFloat64: nValues = 7, but the 2 value references have 9 values" in log.text()
+    log = _Log(); f = _slave3(path, log)  # q[2]'s FMI 2 value reference is no FMI 3 variable
+    assert _status(f.getFloat64, [vr["q"] + 1]) == 3
+    assert "value reference 2 (q[2]) is an element of an array variable" in log.text()
+    log = _Log(); f = _slave3(path, log)
+    assert _status(f.getDirectionalDerivative, [vr["der(q)"]], [vr["tau"]], [1.0] * 7, 8) == 3
+    assert "nSensitivity = 8, but the 1 value references have 9 values" in log.text()
+    log = _Log(); f = _slave3(path, log)
+    assert _status(f.getDirectionalDerivative, [vr["der(q)"]], [vr["tau"]], [1.0], 9) == 3
+    assert "nSeed = 1, but the 1 value references have 7 values" in log.text()
 
     log = _Log(); f = _slave3(path, log)
-    assert _status(f.getBoolean, [vr["q[1]"]]) == 3
-    assert "no variables of this type" in log.text()
+    assert _status(f.getBoolean, [vr["q"]], 9) == 3
+    assert "q (array 9) (vr 1) is a Float64 variable" in log.text()
+    log = _Log(); f = _slave3(path, log)
+    assert _status(f.getInt32, [vr["g"]]) == 3
+    assert "fmi3GetInt32: g (vr " in log.text() and "is a Float64 variable, not Int32" in log.text()
 
     log = _Log(); f = _slave3(path, log, start=False)
     f.enterInitializationMode(startTime=0.0)
-    f.setFloat64([vr["m[3]"]], [-1.0])
+    masses = f.getFloat64([vr["m"]], 9)
+    masses[2] = -1.0
+    f.setFloat64([vr["m"]], masses)
     assert _status(f.exitInitializationMode) == 3
     assert "m[3] must be positive" in log.text()
 
