@@ -33,6 +33,9 @@ def _parser() -> argparse.ArgumentParser:
                    "per direct-feedthrough FMU")
     r.add_argument("--fmu-dir", default=None,
                    help="FMU folder (default: the scenario's fmu_dir; build/fmus is built if missing)")
+    r.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=None,
+                   help="3: run on the FMI 3.0 builds of the project's FMUs (build/fmus3, built "
+                   "if missing; same as --fmu-dir build/fmus3)")
     r.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time (s)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--python-loop", action="store_true",

@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 PROJECT_FMU_DIR = Path("build/fmus")  # where `cosim build` puts the project's FMUs
+PROJECT_FMU3_DIR = Path("build/fmus3")  # and `cosim build --fmi 3`
 
 
 def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog: str,
@@ -18,6 +19,7 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
     from .errors import print_json_error, report
 
     needed: dict[str, None] = {}
+    needed3: dict[str, None] = {}
     for name in [names] if isinstance(names, str) else names:
         try:
             scenario = load_scenario(name)
@@ -25,6 +27,15 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
             report(prog, e, json_out)
             return None, 2
         needed.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg)))
+        needed3.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg, PROJECT_FMU3_DIR)))
+    if needed3:  # the FMI 3.0 builds (`cosim run --fmi 3`)
+        rc = build(str(PROJECT_FMU3_DIR), quiet=quiet, names=list(needed3), prog=prog,
+                   fmi_version=3)
+        if rc:
+            if json_out:
+                print_json_error("BuildError", "building the project's FMI 3.0 FMUs into "
+                                 "build/fmus3 failed (the compiler's message is on stderr)")
+            return None, rc
     if needed:
         rc = build(str(PROJECT_FMU_DIR), quiet=quiet, names=list(needed), prog=prog)
         if rc:
@@ -32,19 +43,21 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
                 print_json_error("BuildError", "building the project's FMUs into build/fmus "
                                  "failed (the compiler's message is on stderr)")
             return None, rc
-    elif not quiet:
+    elif not quiet and not needed3:
         which = "the scenario takes" if isinstance(names, str) or len(names) == 1 else "the scenarios take"
         print(f"{prog}: no project FMU to build ({which} none from {PROJECT_FMU_DIR})")
     return (Path(fmu_dir_arg) if fmu_dir_arg is not None else None), None
 
 
-def project_fmus_needed(scenario, fmu_dir: str | None = None) -> list[str]:
-    """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus, in
-    its order: an FMU file given by another path, or not one of the project's, needs no build."""
+def project_fmus_needed(scenario, fmu_dir: str | None = None,
+                        project_dir: Path = PROJECT_FMU_DIR) -> list[str]:
+    """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus (or
+    ``project_dir``), in its order: an FMU file given by another path, or not one of the
+    project's, needs no build."""
     from fmu_build.build import FMU_NAMES
 
     base = Path(fmu_dir if fmu_dir is not None else scenario.fmu_dir)
-    project = PROJECT_FMU_DIR.resolve()
+    project = project_dir.resolve()
     out = []
     for spec in scenario.fmus.values():
         p = Path(spec.file) if Path(spec.file).is_absolute() else base / spec.file
@@ -75,7 +88,14 @@ def _run(args) -> int:
 
     name = args.scenario or DEFAULT_SCENARIO
     quiet = args.quiet or args.json
-    fmu_dir, rc = _prepare(name, args.fmu_dir, quiet, "cosim run", args.json)
+    fmu_dir_arg = args.fmu_dir
+    if getattr(args, "fmi_version", None) == 3:
+        if fmu_dir_arg is not None and Path(fmu_dir_arg) != PROJECT_FMU3_DIR:
+            report("cosim run", ValueError(f"--fmi 3 runs on {PROJECT_FMU3_DIR}; it cannot be "
+                                           f"combined with --fmu-dir {fmu_dir_arg}"), args.json)
+            return 2
+        fmu_dir_arg = str(PROJECT_FMU3_DIR)
+    fmu_dir, rc = _prepare(name, fmu_dir_arg, quiet, "cosim run", args.json)
     if rc is not None:
         return rc
     try:

@@ -19,7 +19,14 @@
  *   fmi2Status fmi2GetReal(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[])
  *   (likewise Set/Integer/Boolean; fmi2Integer and fmi2Boolean are int)
  *   fmi2Status fmi2DoStep(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean)
+ * or, for ops flagged OP_FMI3, the FMI 3.0 ones (whole arrays: nValues is the op's spare field)
+ *   fmi3Status fmi3GetFloat64(fmi3Instance, const fmi3ValueReference[], size_t, fmi3Float64[],
+ *                             size_t nValues)   (likewise Set/Int32; fmi3Int32 is int32_t)
+ *   fmi3Status fmi3DoStep(fmi3Instance, fmi3Float64, fmi3Float64, fmi3Boolean,
+ *                         fmi3Boolean*, fmi3Boolean*, fmi3Boolean*, fmi3Float64*)
+ * (fmi3Boolean is bool: Boolean buffers are not taken by the kernel, the Python loop runs them).
  */
+#include <stdbool.h>
 #if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
 #define _POSIX_C_SOURCE 199309L /* clock_gettime under -std=c99 */
 #endif
@@ -33,11 +40,15 @@
 #define COSIM_EXPORT
 #endif
 
-#define COSIM_KERNEL_VERSION 2
+#define COSIM_KERNEL_VERSION 3
 
 typedef void (*any_fn)(void);
 typedef int (*xfer_fn)(void*, const unsigned int*, size_t, void*);
 typedef int (*step_fn)(void*, double, double, int);
+typedef int (*xfer3_fn)(void*, const unsigned int*, size_t, void*, size_t);
+typedef int (*step3_fn)(void*, double, double, bool, bool*, bool*, bool*, double*);
+
+#define OP_FMI3 8 /* flag: an FMI 3.0 call (xfer3_fn / step3_fn) */
 
 enum {
     OP_DIRECT = 0,        /* fn(comp, vr, n, buf): buf is the bus slice itself */
@@ -55,7 +66,7 @@ typedef struct {
     int64_t n;
     void* buf;
     const intptr_t* idx;
-    int64_t spare;
+    int64_t spare;            /* OP_FMI3 transfers: nValues */
 } cosim_op;
 
 typedef struct {
@@ -108,30 +119,38 @@ static int run_ops(const cosim_op* ops, int64_t n_ops, double* bus, int64_t* err
         const cosim_op* o = &ops[i];
         int st;
         int64_t tic = ns ? now_ns() : 0;
-        switch (o->code) {
+        const int64_t code = o->code & ~(int64_t)OP_FMI3;
+        switch (code) {
         case OP_SET_GATHER: {
             double* b = (double*)o->buf;
-            for (j = 0; j < o->n; j++) b[j] = bus[o->idx[j]];
+            const int64_t nb = (o->code & OP_FMI3) ? o->spare : o->n;
+            for (j = 0; j < nb; j++) b[j] = bus[o->idx[j]];
             break;
         }
         case OP_SET_GATHER_I: {
             int* b = (int*)o->buf;
-            for (j = 0; j < o->n; j++) b[j] = (int)bus[o->idx[j]];
+            const int64_t nb = (o->code & OP_FMI3) ? o->spare : o->n;
+            for (j = 0; j < nb; j++) b[j] = (int)bus[o->idx[j]];
             break;
         }
         default: break;
         }
-        st = ((xfer_fn)o->fn)(o->comp, o->vr, (size_t)o->n, o->buf);
-        if (st > 1) { /* fmi2Discard, fmi2Error, fmi2Fatal (fmi2Warning is only logged) */
+        /* the buffer holds n values (FMI 2) or nValues = spare (FMI 3 arrays) */
+        const int64_t nb = (o->code & OP_FMI3) ? o->spare : o->n;
+        if (o->code & OP_FMI3)
+            st = ((xfer3_fn)o->fn)(o->comp, o->vr, (size_t)o->n, o->buf, (size_t)o->spare);
+        else
+            st = ((xfer_fn)o->fn)(o->comp, o->vr, (size_t)o->n, o->buf);
+        if (st > 1) { /* Discard, Error, Fatal (Warning is only logged) */
             *err_op = i;
             return st;
         }
-        if (o->code == OP_GET_SCATTER) {
+        if (code == OP_GET_SCATTER) {
             const double* b = (const double*)o->buf;
-            for (j = 0; j < o->n; j++) bus[o->idx[j]] = b[j];
-        } else if (o->code == OP_GET_SCATTER_I) {
+            for (j = 0; j < nb; j++) bus[o->idx[j]] = b[j];
+        } else if (code == OP_GET_SCATTER_I) {
             const int* b = (const int*)o->buf;
-            for (j = 0; j < o->n; j++) bus[o->idx[j]] = (double)b[j];
+            for (j = 0; j < nb; j++) bus[o->idx[j]] = (double)b[j];
         }
         if (ns) {
             ns[2 * i] += now_ns() - tic;
@@ -204,7 +223,13 @@ COSIM_EXPORT int cosim_run(cosim_plan* p, int64_t k_begin, int64_t k_end) {
         for (i = 0; i < p->n_steps_ops; i++) {
             const cosim_op* o = &p->steps[i];
             int64_t tic = ns ? now_ns() : 0;
-            st = ((step_fn)o->fn)(o->comp, t, p->h, 1);
+            if (o->code & OP_FMI3) {
+                bool event = false, terminate = false, early = false;
+                double last = t;
+                st = ((step3_fn)o->fn)(o->comp, t, p->h, true, &event, &terminate, &early, &last);
+            } else {
+                st = ((step_fn)o->fn)(o->comp, t, p->h, 1);
+            }
             if (st > 1) {
                 p->err_list = 3;
                 p->err_op = i;

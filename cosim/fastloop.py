@@ -31,13 +31,14 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).with_name("fastloop.c")
-VERSION = 2  # COSIM_KERNEL_VERSION in fastloop.c
+VERSION = 3  # COSIM_KERNEL_VERSION in fastloop.c
 FLAGS = ["-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fno-fast-math"]
-LISTS = ("exchange", "jacobi exchange", "recorded after the exchange", "fmi2DoStep")
+LISTS = ("exchange", "jacobi exchange", "recorded after the exchange", "doStep")
 
 log = logging.getLogger("cosim.fastloop")
 
 OP_DIRECT, OP_SET_GATHER, OP_GET_SCATTER, OP_SET_GATHER_I, OP_GET_SCATTER_I = range(5)
+OP_FMI3 = 8  # flag: an FMI 3.0 call (nValues in Op.spare; doStep with its out-arguments)
 
 
 class Op(ctypes.Structure):
@@ -172,9 +173,12 @@ def _fn_address(fn) -> int:
 
 def _ops(calls) -> ctypes.Array:
     """Op array from master's compiled call tuples
-    ``(code, fn, comp, vr_addr, n, buf_addr, idx, buf, inst, label)``."""
+    ``(code, fn, comp, vr_addr, n, buf_addr, idx, buf, inst, label, n_values)``
+    (``n_values``: None for FMI 2, the number of array elements for FMI 3)."""
     arr = (Op * max(len(calls), 1))()
-    for o, (code, fn, comp, vr, n, ptr, idx, buf, _inst, _label) in zip(arr, calls):
+    for o, call in zip(arr, calls):
+        code, fn, comp, vr, n, ptr, idx, buf, _inst, _label, *rest = call
+        n_values = rest[0] if rest else None
         if code == 2 and buf.dtype != np.float64:
             code = OP_GET_SCATTER_I
         elif code == 1 and buf.dtype != np.float64:
@@ -184,6 +188,11 @@ def _ops(calls) -> ctypes.Array:
                 raise ValueError("gather/scatter indices must be contiguous intp")
             if buf.dtype not in (np.float64, np.int32) or not buf.flags.c_contiguous:
                 raise ValueError("buffers must be contiguous float64 or int32")
+        if n_values is not None and buf.dtype not in (np.float64, np.int32):
+            raise ValueError("FMI 3 Boolean buffers run in the Python loop")
+        if n_values is not None:
+            code |= OP_FMI3
+            o.spare = n_values
         o.code, o.fn, o.comp, o.vr, o.n = code, _fn_address(fn), comp, vr, n
         o.buf = ptr
         o.idx = idx.ctypes.data if idx is not None else None
@@ -196,7 +205,8 @@ class Kernel:
     def __init__(self, lib, gs, jac, extra, steps, bus: np.ndarray, rec_idx: np.ndarray,
                  times: np.ndarray, rec: np.ndarray, t0: float, h: float, interval: int,
                  n_steps: int, *, jacobi: bool, profile: bool = False):
-        """``gs``/``jac``/``extra``: compiled call tuples; ``steps``: ``[(do_step, comp)]``."""
+        """``gs``/``jac``/``extra``: compiled call tuples; ``steps``: ``[(do_step, comp[, fmi])]``
+        (``fmi``: 2, the default, or 3: the FMI version of the doStep signature)."""
         for a, dt in ((bus, np.float64), (times, np.float64), (rec, np.float64),
                       (rec_idx, np.intp)):
             if a.dtype != dt or not a.flags.c_contiguous:
@@ -206,8 +216,9 @@ class Kernel:
         self.lib = lib
         self._gs, self._jac, self._extra = _ops(gs), _ops(jac), _ops(extra)
         self._steps = (Op * max(len(steps), 1))()
-        for o, (fn, comp) in zip(self._steps, steps):
+        for o, (fn, comp, *fmi) in zip(self._steps, steps):
             o.fn, o.comp = _fn_address(fn), comp
+            o.code = OP_FMI3 if fmi == [3] else 0
         self._arrays = (bus, rec_idx, times, rec, gs, jac, extra, steps)  # keep alive
         p = self.plan = Plan()
         p.gs, p.n_gs = self._gs, len(gs)

@@ -1,4 +1,4 @@
-"""The co-simulation master: FMI 2.0 Co-Simulation FMUs through fmpy at a fixed step.
+"""The co-simulation master: FMI 2.0 and 3.0 Co-Simulation FMUs through fmpy at a fixed step.
 
 At every communication point t_k = t_0 + k h the master exchanges values, records, then
 calls ``fmi2DoStep(t_k, h)`` on every FMU (DESIGN.md section 3):
@@ -29,6 +29,13 @@ The generated Python functions stay as the reference and the fallback (no C comp
 
 ``Master.run(pool=InstancePool())`` keeps the FMU instances for the next run (``cosim sweep``):
 each FMU is extracted, loaded and instantiated once, later runs start from fmi2Reset.
+
+FMI 3.0 FMUs (:class:`_Instance3`) are run the same way: the scenario addresses their variables
+by scalar name (``q[3]``), :mod:`cosim.resolve` maps each to (array variable, element), and every
+get or set moves whole arrays (``fmi3GetFloat64`` with nValues = the elements): a get scatters
+the elements the exchange needs into the bus (the others into a sink slot), a set gathers every
+element, those that no connection drives from bus slots that hold the value the master last
+gave them (start value or scenario parameter). Both versions may be mixed in one scenario.
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ import ctypes
 import shutil
 import time
 from collections import deque
-from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +57,10 @@ from .scenario import COUPLINGS, ResolvedScenario, ScenarioError, metric_refs
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 _GET = [c_void_p, c_void_p, c_size_t, c_void_p]
 _STEP = [c_void_p, c_double, c_double, c_int]
+_GET3 = [c_void_p, c_void_p, c_size_t, c_void_p, c_size_t]
+_STEP3 = [c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p]
+_FMI3_NAMES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+_BUF_DTYPE = {"Real": np.float64, "Integer": np.int32}
 _TYPES = ("Real", "Integer", "Boolean")  # Enumeration is exchanged as Integer
 
 
@@ -66,7 +77,8 @@ class FmuError(RuntimeError):
         self.status, self.messages = status, list(messages)
         self.partial: SimulationResult | None = None  # what was recorded before the failure
         self.out_dir: Path | None = None              # set by cosim.results.run_scenario
-        what = f"returned fmi2{_status_name(status)}" if status is not None else "failed"
+        prefix = "fmi3" if call.startswith("fmi3") else "fmi2"
+        what = f"returned {prefix}{_status_name(status)}" if status is not None else "failed"
         lines = [f"FMU {fmu!r} ({file}): {call} at t = {t:.6g} s {what}"
                  + (f": {detail}" if detail else "")]
         if self.messages:
@@ -205,6 +217,24 @@ class _Instance:
         st = getattr(self.fmu.dll, fname)(self.comp, *args)  # argtypes set by fmpy
         self.check(int(st), fname, t)
 
+    # the lifecycle as the master drives it (FMI 2 here; _Instance3 for FMI 3)
+    fmi = 2
+    step_label = "fmi2DoStep(h = %g)"
+    step_args: tuple[int, ...] = ()  # FMI 3: addresses of fmi3DoStep's out-arguments
+
+    def call_name(self, kind: str, vtype: str) -> str:
+        return f"fmi2{kind.capitalize()}{vtype}"
+
+    def enter_initialization(self, t0: float, stop: float) -> None:
+        self.call("fmi2SetupExperiment", t0, 0, c_double(0.0), c_double(t0), 1, c_double(stop))
+        self.call("fmi2EnterInitializationMode", t0)
+
+    def exit_initialization(self, t0: float) -> None:
+        self.call("fmi2ExitInitializationMode", t0)
+
+    def terminate(self, t: float) -> None:
+        self.call("fmi2Terminate", t)
+
     def set_value(self, var, value, t: float) -> None:
         vt = "Integer" if var.type == "Enumeration" else var.type
         vr = (c_uint * 1)(var.valueReference)
@@ -237,6 +267,133 @@ class _Instance:
             pass
 
 
+class _Instance3(_Instance):
+    """An FMI 3.0 Co-Simulation instance: the same interface as :class:`_Instance`, whole-array
+    gets and sets (``fmi3GetFloat64(..., nValues)``), fmi3DoStep with its out-arguments. The
+    values the master gave the settable arrays are kept (``held``), so that setting one element
+    (a scenario parameter) sends the whole array with the others unchanged."""
+
+    fmi = 3
+    step_label = "fmi3DoStep(h = %g)"
+
+    def __init__(self, name: str, path: Path, md, unzip_dir: str):  # noqa: super() not called:
+        from fmpy.fmi3 import FMU3Slave  # the FMI 2 callbacks do not apply
+
+        self.name, self.path, self.md = name, path, md
+        self.messages: deque[tuple[int, str, str]] = deque(maxlen=200)
+        self.all_log: list[tuple[int, str, str]] = []
+
+        def logger(_env, status, category, message):
+            m = (status, (category or b"").decode("utf-8", "replace"),
+                 (message or b"").decode("utf-8", "replace"))
+            self.messages.append(m)
+            if len(self.all_log) < 1000:
+                self.all_log.append(m)
+
+        self._log_fn = logger
+        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip_dir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        dll = self.fmu.dll
+        self.get = {vt: self._fn(dll, f"fmi3Get{t3}", _GET3) for vt, t3 in _FMI3_NAMES.items()}
+        self.set = {vt: self._fn(dll, f"fmi3Set{t3}", _GET3) for vt, t3 in _FMI3_NAMES.items()}
+        self.do_step = self._fn(dll, "fmi3DoStep", _STEP3)
+        self._flags = (c_bool * 3)()  # eventHandlingNeeded, terminateSimulation, earlyReturn
+        self._last = c_double()
+        base = ctypes.addressof(self._flags)
+        self.step_args = (base, base + 1, base + 2, ctypes.addressof(self._last))
+        self.held: dict[str, np.ndarray] = {}
+        self.comp = None
+        self.state = "loaded"
+
+    def call_name(self, kind: str, vtype: str) -> str:
+        return f"fmi3{kind.capitalize()}{_FMI3_NAMES[vtype]}"
+
+    def instantiate(self, t: float) -> None:
+        try:
+            self.fmu.instantiate(loggingOn=False, logMessage=self._log_fn)
+        except Exception as e:
+            raise self.fail("fmi3InstantiateCoSimulation", t, None, str(e)) from None
+        self.comp = self.fmu.component
+        self.held.clear()
+        self.state = "instantiated"
+
+    def reset(self, t: float) -> None:
+        """fmi3Reset: back to the state after instantiation, for the next run (InstancePool)."""
+        self.messages.clear()
+        self.all_log.clear()
+        self.held.clear()
+        st = int(self.fmu.dll.fmi3Reset(c_void_p(self.comp)))
+        self.check(st, "fmi3Reset", t)
+        self.state = "instantiated"
+
+    def free_instance(self) -> None:
+        if self.comp is not None:
+            try:
+                self.fmu.dll.fmi3FreeInstance(c_void_p(self.comp))
+            except Exception:  # noqa: BLE001 - freeing must not hide the real error
+                pass
+            self.comp = None
+        self.messages.clear()
+        self.all_log.clear()
+        self.state = "loaded"
+
+    def enter_initialization(self, t0: float, stop: float) -> None:
+        f = self.fmu.dll.fmi3EnterInitializationMode
+        f.argtypes = [c_void_p, c_bool, c_double, c_double, c_bool, c_double]
+        f.restype = c_int
+        self.check(int(f(self.comp, False, 0.0, t0, True, stop)), "fmi3EnterInitializationMode", t0)
+
+    def exit_initialization(self, t0: float) -> None:
+        self.check(int(self.fmu.dll.fmi3ExitInitializationMode(c_void_p(self.comp))),
+                   "fmi3ExitInitializationMode", t0)
+
+    def terminate(self, t: float) -> None:
+        self.check(int(self.fmu.dll.fmi3Terminate(c_void_p(self.comp))), "fmi3Terminate", t)
+
+    def held_values(self, var) -> np.ndarray:
+        """The values the master last gave the FMI 3 variable of element ``var`` (its start
+        values until then)."""
+        v = var.variable
+        arr = self.held.get(v.name)
+        if arr is None:
+            parts = v.start.split() if isinstance(v.start, str) else [v.start]
+            if len(parts) != var.size or None in parts:
+                raise ValueError(f"{self.name}.{v.name} has no start value for each element")
+            conv = {"Boolean": lambda x: x in ("true", "1", True)}.get(var.type, float)
+            arr = self.held[v.name] = np.array([conv(x) for x in parts],
+                                               dtype=_BUF_DTYPE.get(var.type, np.uint8))
+        return arr
+
+    def set_value(self, var, value, t: float) -> None:
+        vt = var.type
+        if vt not in _FMI3_NAMES:
+            raise ValueError(f"cannot set a {var.fmi3_type} variable")
+        arr = self.held_values(var)
+        arr[var.element] = value
+        vr = (c_uint * 1)(var.valueReference)
+        st = self.set[vt](self.comp, ctypes.addressof(vr), 1, arr.ctypes.data, arr.size)
+        self.check(st, f"{self.call_name('set', vt)}({var.name} = {value!r})", t)
+
+    def free(self) -> None:
+        if self.comp is not None:
+            try:
+                if self.state == "running":
+                    self.fmu.dll.fmi3Terminate(c_void_p(self.comp))
+                self.fmu.dll.fmi3FreeInstance(c_void_p(self.comp))
+            except Exception:  # noqa: BLE001 - freeing must not hide the real error
+                pass
+            self.comp = None
+        try:
+            self.fmu.freeLibrary()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def _make_instance(name: str, path: Path, md, unzip_dir: str) -> _Instance:
+    cls = _Instance3 if md.fmiVersion == "3.0" else _Instance
+    return cls(name, path, md, unzip_dir)
+
+
 class InstancePool:
     """FMU instances kept across runs (``Master.run(pool=...)``, used by ``cosim sweep``).
 
@@ -259,7 +416,7 @@ class InstancePool:
 
             if key[1] not in self._unzip:  # a damaged archive: FmuArchiveError, nothing left
                 self._unzip[key[1]] = extract_fmu(path, dir=self._extract_dir)
-            inst = self._insts[key] = _Instance(name, path, md, self._unzip[key[1]])
+            inst = self._insts[key] = _make_instance(name, path, md, self._unzip[key[1]])
         return inst
 
     def discard(self, insts) -> None:
@@ -280,7 +437,8 @@ class InstancePool:
 
 @dataclass
 class _Call:
-    """One batched get or set: ``fn(comp, vr, n, ptr)`` plus a gather/scatter if needed."""
+    """One batched get or set: ``fn(comp, vr, n, ptr)`` (FMI 3: ``fn(comp, vr, n, ptr,
+    n_values)``, whole arrays) plus a gather/scatter if needed."""
 
     inst: _Instance
     kind: str          # "get" | "set"
@@ -289,14 +447,15 @@ class _Call:
     vr: object         # ctypes array (kept alive)
     buf: np.ndarray    # bus slice view (direct) or a scratch buffer
     idx: np.ndarray | None  # gather (set) / scatter (get) indices into the bus, None if direct
+    n_values: int | None = None  # FMI 3: the number of elements of the variables in vr
 
     def describe(self) -> str:
         how = "direct" if self.idx is None else ("gather" if self.kind == "set" else "scatter")
-        return (f"{self.inst.name}: fmi2{self.kind.capitalize()}{self.vtype} "
+        return (f"{self.inst.name}: {self.inst.call_name(self.kind, self.vtype)} "
                 f"[{', '.join(compress(self.names))}] ({how})")
 
     def compiled(self):
-        """(code, fn, comp, vr_addr, n, buf_addr, idx, buf, inst, label)."""
+        """(code, fn, comp, vr_addr, n, buf_addr, idx, buf, inst, label, n_values)."""
         fn = (self.inst.get if self.kind == "get" else self.inst.set)[self.vtype]
         if self.idx is None:
             code = 0
@@ -305,10 +464,10 @@ class _Call:
         else:
             code = 2
         short = compress(self.names)
-        label = f"fmi2{self.kind.capitalize()}{self.vtype}({', '.join(short[:4])}" \
+        label = f"{self.inst.call_name(self.kind, self.vtype)}({', '.join(short[:4])}" \
                 + (", ...)" if len(short) > 4 else ")")
-        return (code, fn, self.inst.comp, ctypes.addressof(self.vr), len(self.names),
-                self.buf.ctypes.data, self.idx, self.buf, self.inst, label)
+        return (code, fn, self.inst.comp, ctypes.addressof(self.vr), len(self.vr),
+                self.buf.ctypes.data, self.idx, self.buf, self.inst, label, self.n_values)
 
 
 def _codegen(name: str, calls, bus: np.ndarray, steps=None):
@@ -319,20 +478,23 @@ def _codegen(name: str, calls, bus: np.ndarray, steps=None):
     """
     ns: dict = {"bus": bus, "bus_take": bus.take}
     lines = [f"def {name}(t, h=0.0):"]
-    for i, (code, fn, comp, vr, n, ptr, idx, buf, inst, label) in enumerate(calls):
+    for i, (code, fn, comp, vr, n, ptr, idx, buf, inst, label, *rest) in enumerate(calls):
+        n_values = rest[0] if rest else None  # FMI 3: the number of array elements
         ns.update({f"f{i}": fn, f"i{i}": inst, f"l{i}": label, f"x{i}": idx, f"b{i}": buf})
         if code == 1:
             lines.append(f"    bus_take(x{i}, out=b{i}, mode='clip')")
         elif code == 3:
             lines.append(f"    b{i}[:] = bus[x{i}]")
-        lines.append(f"    st = f{i}({int(comp)}, {int(vr)}, {int(n)}, {int(ptr)})")
+        nv = "" if n_values is None else f", {int(n_values)}"
+        lines.append(f"    st = f{i}({int(comp)}, {int(vr)}, {int(n)}, {int(ptr)}{nv})")
         lines.append(f"    if st: i{i}.check(st, l{i}, t)")
         if code == 2:
             lines.append(f"    bus[x{i}] = b{i}")
     for j, (fn, comp, inst) in enumerate(steps or ()):
         ns.update({f"s{j}": fn, f"si{j}": inst})
-        lines.append(f"    st = s{j}({int(comp)}, t, h, 1)")
-        lines.append(f"    if st: si{j}.check(st, 'fmi2DoStep(h = %g)' % h, t)")
+        out_args = "".join(f", {a}" for a in inst.step_args)  # FMI 3: fmi3DoStep's out-arguments
+        lines.append(f"    st = s{j}({int(comp)}, t, h, 1{out_args})")
+        lines.append(f"    if st: si{j}.check(st, si{j}.step_label % h, t)")
     lines.append("    return None")
     exec(compile("\n".join(lines), f"<cosim.master {name}>", "exec"), ns)  # noqa: S102
     return ns[name]
@@ -390,6 +552,21 @@ class Master:
     def _var(self, fmu: str, name: str):
         return self.models[fmu].variables[name]
 
+    def _arrays(self, fmu: str, names: list[str]) -> list:
+        """FMI 3: the variables (fmpy's, whole arrays) of the scalars ``names``, by value
+        reference."""
+        vs = {}
+        for n in names:
+            v = self._var(fmu, n).variable
+            vs[v.valueReference] = v
+        return [vs[k] for k in sorted(vs)]
+
+    def _elements(self, fmu: str, variable) -> list[str]:
+        """FMI 3: the scalar names of ``variable``'s elements, row-major."""
+        from .resolve import element_names
+
+        return element_names(variable.name, getattr(variable, "shape", ()) or ())
+
     def _vtype(self, fmu: str, name: str) -> str:
         t = self._var(fmu, name).type
         return "Integer" if t == "Enumeration" else t
@@ -426,7 +603,7 @@ class Master:
                     except FmuArchiveError as e:
                         raise FmuError(name, str(path), "extracting the FMU", s.start_time, None,
                                        [], str(e)) from None
-                insts[name] = _Instance(name, path, self.models[name].md, unzip[key])
+                insts[name] = _make_instance(name, path, self.models[name].md, unzip[key])
             return self._run(insts, t0, h, n_steps, interval, t_init0)
         finally:
             for inst in insts.values():
@@ -456,6 +633,17 @@ class Master:
                     gs_seq.append(("set", len(sets)))
                     sets.append((fmu, vt, by_type[vt]))
         n_main = len(bus_index)
+        fmi3 = {f: insts[f].fmi == 3 for f in insts}
+        held: dict[int, float] = {}  # FMI 3: bus slot -> value of an undriven array element
+        for fmu, vt, names in sets:
+            if not fmi3[fmu]:
+                continue
+            for var in self._arrays(fmu, names):
+                first = self._var(fmu, self._elements(fmu, var)[0])
+                for e, ev in zip(self._elements(fmu, var), insts[fmu].held_values(first)):
+                    if (fmu, e) not in self.conn_src and (fmu, e) not in bus_index:
+                        bus_index[(fmu, e)] = len(bus_index)
+                        held[bus_index[(fmu, e)]] = float(ev)
         # recorded variables that are neither read outputs nor connected inputs: read after
         # the exchange on recording steps only
         extras: dict[tuple[str, str], list[str]] = {}
@@ -470,7 +658,10 @@ class Master:
                 extras.setdefault((f, vt), []).append(v)
                 bus_index[(f, v)] = len(bus_index)
                 rec_idx.append(bus_index[(f, v)])
-        bus = np.zeros(max(len(bus_index), 1))
+        sink = len(bus_index)  # FMI 3: where a get puts the array elements nobody reads
+        bus = np.zeros(sink + 1)
+        for i, value in held.items():
+            bus[i] = value
         keep = []
 
         def vr_array(fmu, names):
@@ -478,7 +669,33 @@ class Master:
             keep.append(a)
             return a
 
+        def arrays_call(fmu, vt, names, kind) -> _Call:
+            """FMI 3: whole arrays; a get scatters (unread elements into the sink), a set
+            gathers every element (undriven ones from their held slot)."""
+            arrays = self._arrays(fmu, names)
+            want = set(names)
+            idx = []
+            for var in arrays:
+                for e in self._elements(fmu, var):
+                    if kind == "get":
+                        idx.append(bus_index[(fmu, e)] if e in want else sink)
+                    else:
+                        src = self.conn_src.get((fmu, e))
+                        idx.append(bus_index[src] if src is not None else bus_index[(fmu, e)])
+            idx = np.array(idx, dtype=np.intp)
+            vr = (c_uint * len(arrays))(*[v.valueReference for v in arrays])
+            keep.append(vr)
+            elems = [e for v in arrays for e in self._elements(fmu, v)]
+            if kind == "get" and vt == "Real" and sink not in idx and bool(np.all(np.diff(idx) == 1)):
+                return _Call(insts[fmu], kind, vt, elems, vr, bus[idx[0]: idx[0] + len(idx)],
+                             None, len(idx))
+            buf = np.zeros(len(idx), dtype=_BUF_DTYPE.get(vt, np.uint8))
+            return _Call(insts[fmu], kind, vt, elems if kind == "set" else names, vr, buf, idx,
+                         len(idx))
+
         def get_call(fmu, vt, names) -> _Call:
+            if fmi3[fmu]:
+                return arrays_call(fmu, vt, names, "get")
             idx = np.array([bus_index[(fmu, n)] for n in names], dtype=np.intp)
             contiguous = vt == "Real" and bool(np.all(np.diff(idx) == 1))
             if contiguous:
@@ -488,6 +705,8 @@ class Master:
             return _Call(insts[fmu], "get", vt, names, vr_array(fmu, names), buf, idx)
 
         def set_call(fmu, vt, names) -> _Call:
+            if fmi3[fmu]:
+                return arrays_call(fmu, vt, names, "set")
             src = [bus_index[self.conn_src[(fmu, n)]] for n in names]
             order = sorted(range(len(names)), key=lambda i: src[i])
             names = [names[i] for i in order]
@@ -517,7 +736,7 @@ class Master:
             return fastloop.Kernel(
                 lib, [c.compiled() for c in gs], [c.compiled() for c in jac],
                 [c.compiled() for c in extra_calls],
-                [(inst.do_step, inst.comp) for inst in insts.values()], bus, rec_idx, times,
+                [(inst.do_step, inst.comp, inst.fmi) for inst in insts.values()], bus, rec_idx, times,
                 rec, t0, h, interval, n_steps, jacobi=self.coupling == "jacobi",
                 profile=self.profile)
         except ValueError as e:  # a plan the kernel does not take: the Python loop runs it
@@ -537,7 +756,8 @@ class Master:
                 if head == "jacobi" and lists[1] is lists[0]:
                     pass  # Gauss-Seidel: these counters are unused
                 elif head == "step":
-                    out.append((f"{calls[i].name}: fmi2DoStep", ns[pos] / per))
+                    out.append((f"{calls[i].name}: {calls[i].step_label.split('(')[0]}",
+                                ns[pos] / per))
                 else:
                     c = calls[i].compiled()
                     first_only = head == "exchange" and lists[1] is not lists[0]  # Jacobi: k = 0
@@ -566,8 +786,6 @@ class Master:
                     inst.instantiate(t0)
                 else:  # an InstancePool's instance from an earlier run
                     inst.reset(t0)
-                inst.call("fmi2SetupExperiment", t0, 0, c_double(0.0), c_double(t0), 1,
-                          c_double(stop))
             params = {}
             for name, inst in insts.items():
                 spec = s.fmus[name]
@@ -577,7 +795,7 @@ class Master:
                     if var.initial == "approx":
                         inst.set_value(var, val, t0)
             for inst in insts.values():
-                inst.call("fmi2EnterInitializationMode", t0)
+                inst.enter_initialization(t0, stop)
                 inst.state = "initialization"
             for name, inst in insts.items():
                 for var, val in params[name]:
@@ -597,7 +815,7 @@ class Master:
                                   interval, n_steps) if self.fast else None
             gs_fn(t0)  # consistent inputs in initialization mode
             for inst in insts.values():
-                inst.call("fmi2ExitInitializationMode", t0)
+                inst.exit_initialization(t0)
                 inst.state = "running"
             t_loop0 = time.perf_counter()
             result.init_seconds = t_loop0 - t_init0
@@ -625,7 +843,8 @@ class Master:
                         t = t0 + k * h
                         calls = lists[plan.err_list]
                         if plan.err_list == 3:
-                            calls[plan.err_op].check(st, "fmi2DoStep(h = %g)" % h, t)
+                            inst = calls[plan.err_op]
+                            inst.check(st, inst.step_label % h, t)
                         else:
                             c = calls[plan.err_op].compiled()
                             c[8].check(st, c[9], t)
@@ -664,7 +883,7 @@ class Master:
             progress.update(n_steps, f"t = {stop:.3f}/{stop:.3f} s")
             progress.close()
             for inst in insts.values():
-                inst.call("fmi2Terminate", stop)
+                inst.terminate(stop)
                 inst.state = "terminated"
         except BaseException as e:  # FmuError, or an interrupt: keep what was recorded
             result.complete = False

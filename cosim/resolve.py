@@ -54,6 +54,46 @@ def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
     return [f"der({n})" for n in names] if der else names
 
 
+# FMI 3 types as the master's (FMI 2) type names: connections and parameters are checked, and
+# values exchanged, in these three
+_FMI3_TYPES = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer",
+               "Int16": "Integer", "Int8": "Integer", "UInt32": "Integer", "UInt16": "Integer",
+               "UInt8": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
+               "Enumeration": "Enumeration"}
+
+
+class ArrayElement:
+    """One scalar of an FMI 3 variable (``q[3]`` of the array ``q``), as the master addresses
+    it: ``valueReference`` is the whole variable's (FMI 3 gets and sets whole arrays),
+    ``element`` its row-major position, ``size`` the variable's number of elements, ``type``
+    the FMI 2 type name (``fmi3_type``: the FMI 3 one). Other attributes are the variable's."""
+
+    def __init__(self, name: str, variable, element: int):
+        self.name, self.variable, self.element = name, variable, element
+        shape = getattr(variable, "shape", ()) or ()
+        self.size = 1
+        for n in shape:
+            self.size *= n
+        self.fmi3_type = variable.type
+        self.type = _FMI3_TYPES.get(variable.type, variable.type)
+        start = variable.start
+        if isinstance(start, str) and shape:
+            parts = start.split()
+            start = parts[element] if len(parts) == self.size else None
+        self.start = start
+
+    def __getattr__(self, attr):  # causality, variability, initial, unit, declaredType, ...
+        return getattr(self.variable, attr)
+
+    def __repr__(self) -> str:
+        return f"ArrayElement({self.name!r} = {self.variable.name}[{self.element}])"
+
+
+def _fmi3_variables(md) -> dict[str, ArrayElement]:
+    return {n: ArrayElement(n, v, i) for v in md.modelVariables
+            for i, n in enumerate(element_names(v.name, getattr(v, "shape", ()) or ()))}
+
+
 @dataclass
 class ModelInfo:
     """What the master needs from one FMU file's modelDescription.xml."""
@@ -82,20 +122,38 @@ def read_model(path: Path) -> ModelInfo:
 
     check_fmu_archive(path)
     md = read_model_description(str(path))
-    variables = {v.name: v for v in md.modelVariables}
+    fmi3 = md.fmiVersion == "3.0"
+    variables = _fmi3_variables(md) if fmi3 else {v.name: v for v in md.modelVariables}
+
+    def names(v) -> list[str]:  # an FMI 3 variable's scalar names
+        return element_names(v.name, getattr(v, "shape", ()) or ()) if fmi3 else [v.name]
+
     ft: dict[str, frozenset[str] | None] = {}
     declared = {}
     for u in md.outputs or []:
-        if u.dependencies is None:
-            declared[u.variable.name] = None  # no attribute: depends on everything
-        else:
-            declared[u.variable.name] = frozenset(d.name for d in u.dependencies
-                                                  if d.causality == "input")
+        for n in names(u.variable):
+            if u.dependencies is None:
+                declared[n] = None  # no attribute: depends on everything
+            else:
+                declared[n] = frozenset(e for d in u.dependencies if d.causality == "input"
+                                        for e in names(d))
     for n, v in variables.items():
         if v.causality == "output":
             ft[n] = declared.get(n)  # an output missing from ModelStructure: depends on all
     h = hashlib.sha256(path.read_bytes()).hexdigest()
     return ModelInfo(path, md, variables, ft, h)
+
+
+def _missing_binary(path: Path, md) -> str | None:
+    """The shared library the master would load, if the archive lacks it (else None)."""
+    import zipfile
+
+    import fmpy
+
+    plat = fmpy.platform_tuple if md.fmiVersion == "3.0" else fmpy.platform
+    member = f"binaries/{plat}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(path) as z:
+        return None if member in z.namelist() else member
 
 
 @dataclass
@@ -209,10 +267,14 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
                 raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 Co-Simulation "
                               "FMU", BUILD_HINT, file=spec.origin) from None
         info = cache[rp]
-        if info.md.fmiVersion != "2.0" or info.md.coSimulation is None:
+        if info.md.fmiVersion not in ("2.0", "3.0") or info.md.coSimulation is None:
             raise s.error(key, f"{p} is FMI {info.md.fmiVersion}"
                           + ("" if info.md.coSimulation else " without Co-Simulation"),
-                          "an FMI 2.0 Co-Simulation FMU", file=spec.origin)
+                          "an FMI 2.0 or 3.0 Co-Simulation FMU", BUILD_HINT, file=spec.origin)
+        binary = _missing_binary(p, info.md)
+        if binary:
+            raise s.error(key, f"{p} has no {binary} (no binary for this platform)",
+                          "an FMU built for this platform", BUILD_HINT, file=spec.origin)
         paths[name] = p
         models[name] = info
         for pname, val in spec.parameters.items():
