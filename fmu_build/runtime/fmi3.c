@@ -13,17 +13,9 @@
 #include "fmi3Functions.h"
 #include "runtime.h"
 
-/* The FMI 3 variables over the core's value references (generated per FMU by
+/* The FMI 3 variables over the core's value references (rt_fmi3_variable, generated per FMU by
  * fmu_build/model_description3.py): an array variable's value reference is its first
  * element's, its elements are core value references, row-major. */
-typedef struct {
-    unsigned vr;
-    int type; /* T_FLOAT64, T_INT32, T_BOOLEAN */
-    unsigned n;
-    unsigned offset; /* into rt_fmi3_elements */
-    const char* name;
-} rt_fmi3_variable;
-enum { T_FLOAT64 = 0, T_INT32 = 1, T_BOOLEAN = 2 };
 #include "fmi3_variables.h"
 
 typedef struct {

@@ -3,7 +3,11 @@
  * sanitizer_build.py). The version-neutral core is fuzzed through fmi2_harness.c; this harness
  * drives the FMI 3 entry points with seeded random call sequences: calls in every state,
  * NULL pointers, wrong counts, unknown value references, extreme and non-finite values, FMU
- * states corrupted, truncated, foreign or freed.
+ * states corrupted, truncated, foreign or freed. Value references are mostly the FMU's FMI 3
+ * variables (fmi3_variables.h: arrays among them), sometimes array elements other than the
+ * first or unknown ones; nValues is mostly the number of their elements, sometimes off by one
+ * or random; value buffers hold exactly nValues elements, so that a write past them is an ASan
+ * report.
  *
  *   harness <resource dir/> fuzz <seed> <n>   run n sequences from seed
  *
@@ -16,7 +20,9 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "fmi3_variables.h"
 #include "model.h"
+#include "runtime.h"
 
 static unsigned long long rng_state;
 
@@ -57,7 +63,8 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
 static unsigned long long seq_seed;
 static const char* call_name;
 static int errors_muted;
-static unsigned long n_calls_total, n_ok_total, n_ok_step, n_ok_deserialize, n_ok_get; /* fmi3SetDebugLogging(loggingOn = false) may switch error logs off */
+static unsigned long n_calls_total, n_ok_total, n_ok_step, n_ok_deserialize, n_ok_get;
+static unsigned long n_ok_get_array, n_ok_set_array; /* OK calls with an array variable */ /* fmi3SetDebugLogging(loggingOn = false) may switch error logs off */
 
 static void violation(const char* what) {
     printf("VIOLATION seed=%llu call=%s: %s\n", seq_seed, call_name, what);
@@ -88,12 +95,54 @@ static void check(fmi3Status st, int errors_before) {
 #define MAXN 8
 #define MAXSTATES 4
 
-static unsigned n_vr(void) {
-    const rt_model* m = &rt_model_info;
-    return (unsigned)(1 + m->nx + (m->kind == RT_CONTINUOUS ? m->nx : 0) + m->nu + m->ny + m->np + 1);
+/* mostly a variable of the FMI 3 description, sometimes any core value reference (array
+ * elements other than the first are no FMI 3 value references) or an unknown one */
+static unsigned any_vr(void) {
+    switch (rnd(8)) {
+    case 0: return RT_FMI3_N_CORE_VR + rnd(1000);
+    case 1: return rnd(RT_FMI3_N_CORE_VR);
+    default: return rt_fmi3_variables[rnd(RT_FMI3_N_VARIABLES)].vr;
+    }
 }
 
-static unsigned any_vr(void) { return rnd(8) == 0 ? n_vr() + rnd(1000) : rnd(n_vr()); }
+/* mostly an input, a parameter or the step size: the settable ones */
+static unsigned settable_vr(void) {
+    int k, i;
+    for (k = 0; k < 20; k++) {
+        const rt_fmi3_variable* v = &rt_fmi3_variables[rnd(RT_FMI3_N_VARIABLES)];
+        rt_var_kind kind = rt_classify(&rt_model_info, rt_fmi3_elements[v->offset], &i);
+        if (kind == V_U || kind == V_P || kind == V_STEP) return v->vr;
+    }
+    return any_vr();
+}
+
+/* the number of values of vr[0..n) (an unknown one counts 1) */
+static size_t elements_of(const fmi3ValueReference* vr, size_t n) {
+    size_t i, total = 0;
+    for (i = 0; i < n; i++) {
+        int k = vr[i] < RT_FMI3_N_CORE_VR ? rt_fmi3_index[vr[i]] : -1;
+        total += k >= 0 ? rt_fmi3_variables[k].n : 1;
+    }
+    return total;
+}
+
+/* mostly the right count, sometimes one off or random */
+static size_t any_count(size_t right) {
+    switch (rnd(8)) {
+    case 0: return right + 1;
+    case 1: return right ? right - 1 : 0;
+    case 2: return rnd(2 * (unsigned)right + 2);
+    default: return right;
+    }
+}
+
+/* exactly n values (at least one allocated, so that NULL is only passed on purpose) */
+static double* values_buffer(size_t n) {
+    size_t i;
+    double* v = (double*)malloc((n ? n : 1) * sizeof(double));
+    for (i = 0; i < n; i++) v[i] = any_value();
+    return v;
+}
 
 static void sequence(const char* resources, unsigned long long seed) {
     const rt_model* m = &rt_model_info;
@@ -123,12 +172,16 @@ static void sequence(const char* resources, unsigned long long seed) {
     }
     for (k = 0; k < n_calls; k++) {
         fmi3ValueReference vr[MAXN];
-        double v[MAXN + 1];
-        size_t n = rnd(MAXN + 1), nv = rnd(6) ? n : rnd(MAXN + 1), i;
-        int s = (int)rnd(MAXSTATES);
-        for (i = 0; i < n; i++) vr[i] = any_vr();
-        for (i = 0; i <= MAXN; i++) v[i] = any_value();
-        switch (rnd(29)) {
+        double* v;
+        size_t n = rnd(MAXN + 1), nv, i;
+        int s = (int)rnd(MAXSTATES), op = (int)rnd(29);
+        int settable = (op == 4 || op == 5) && rnd(2); /* a set of settable variables only */
+        for (i = 0; i < n; i++) vr[i] = settable ? settable_vr() : any_vr();
+        nv = any_count(elements_of(vr, n));
+        v = values_buffer(nv);
+        if ((op == 4 || op == 5) && rnd(2)) /* whole arrays of finite values, to get past the checks */
+            for (i = 0; i < nv; i++) v[i] = 0.5 + 1e-3 * (double)i;
+        switch (op) {
         case 0:
             CALL("fmi3EnterInitializationMode",
                  fmi3EnterInitializationMode(c, rnd(2), 1e-6, rnd(4) ? 0.0 : any_value(), rnd(2),
@@ -140,18 +193,16 @@ static void sequence(const char* resources, unsigned long long seed) {
         case 3:
             CALL("fmi3GetFloat64", fmi3GetFloat64(c, rnd(10) ? vr : NULL, n, rnd(10) ? v : NULL, nv));
             if (last == fmi3OK && n > 0) n_ok_get++;
+            if (last == fmi3OK && nv > n) n_ok_get_array++;
             if (last == fmi3OK)
-                for (i = 0; i < n; i++)
+                for (i = 0; i < nv; i++)
                     if (!isfinite(v[i])) violation("non-finite value returned with fmi3OK");
             break;
         case 4:
-        case 5: {
-            /* mostly inputs and parameters, the settable ones */
-            for (i = 0; i < n; i++)
-                if (rnd(2)) vr[i] = (fmi3ValueReference)(n_vr() - 1 - rnd((unsigned)(m->nu + m->np + 1)));
+        case 5:
             CALL("fmi3SetFloat64", fmi3SetFloat64(c, rnd(10) ? vr : NULL, n, rnd(10) ? v : NULL, nv));
+            if (last == fmi3OK && nv > n) n_ok_set_array++;
             break;
-        }
         case 6:
         case 7:
         case 23: {
@@ -191,16 +242,20 @@ static void sequence(const char* resources, unsigned long long seed) {
             }
             break;
         case 13: {
-            double out[MAXN + 1];
-            size_t nk = rnd(MAXN + 1);
+            size_t nk = rnd(MAXN + 1), n_seed;
             fmi3ValueReference kvr[MAXN];
+            double *seed, *out;
             for (i = 0; i < nk; i++) kvr[i] = any_vr();
+            n_seed = any_count(elements_of(kvr, nk));
+            seed = values_buffer(n_seed);
+            out = values_buffer(nv); /* nSensitivity = nv, for the unknowns vr */
             CALL("fmi3GetDirectionalDerivative",
-                 fmi3GetDirectionalDerivative(c, vr, n, kvr, nk, v, rnd(6) ? nk : rnd(MAXN + 1),
-                                              out, rnd(6) ? n : nv));
+                 fmi3GetDirectionalDerivative(c, vr, n, kvr, nk, seed, n_seed, out, nv));
             if (last == fmi3OK)
-                for (i = 0; i < n; i++)
+                for (i = 0; i < nv; i++)
                     if (!isfinite(out[i])) violation("non-finite derivative returned with fmi3OK");
+            free(seed);
+            free(out);
             break;
         }
         case 14: CALL("fmi3EnterContinuousTimeMode", fmi3EnterContinuousTimeMode(c)); break;
@@ -249,16 +304,20 @@ static void sequence(const char* resources, unsigned long long seed) {
             }
             break;
         case 21: {
-            fmi3Boolean b[MAXN];
-            fmi3Int32 iv[MAXN];
-            memset(b, 0, sizeof b);
-            memset(iv, 0, sizeof iv);
-            switch (rnd(4)) {
+            fmi3Boolean* b = (fmi3Boolean*)calloc(nv ? nv : 1, sizeof(fmi3Boolean));
+            fmi3Int32* iv = (fmi3Int32*)calloc(nv ? nv : 1, sizeof(fmi3Int32));
+            switch (rnd(6)) {
             case 0: CALL("fmi3GetBoolean", fmi3GetBoolean(c, vr, n, b, nv)); break;
             case 1: CALL("fmi3SetInt32", fmi3SetInt32(c, vr, n, iv, nv)); break;
-            case 2: CALL("fmi3GetIntervalDecimal", fmi3GetIntervalDecimal(c, vr, n, v, NULL)); break;
-            default: CALL("fmi3GetAdjointDerivative", fmi3GetAdjointDerivative(c, vr, n, vr, n, v, n, v, n));
+            case 2: CALL("fmi3GetInt32", fmi3GetInt32(c, vr, n, iv, nv)); break;
+            case 3: CALL("fmi3SetBoolean", fmi3SetBoolean(c, vr, n, b, nv)); break;
+            case 4: CALL("fmi3GetIntervalDecimal", fmi3GetIntervalDecimal(c, vr, n, v, NULL)); break;
+            default:
+                CALL("fmi3GetAdjointDerivative",
+                     fmi3GetAdjointDerivative(c, vr, n, vr, n, v, nv, v, nv));
             }
+            free(b);
+            free(iv);
             break;
         }
         case 22: {
@@ -275,6 +334,7 @@ static void sequence(const char* resources, unsigned long long seed) {
             else CALL("fmi3GetNumberOfEventIndicators", fmi3GetNumberOfEventIndicators(c, &cnt));
         }
         }
+        free(v);
     }
     call_name = "fmi3FreeInstance";
     fmi3FreeInstance(c); /* frees the FMU states still held (LeakSanitizer checks) */
@@ -297,7 +357,8 @@ int main(int argc, char** argv) {
     }
     printf("ok: %llu sequences from seed %llu\n", n, seed);
     printf("{\"calls\": %lu, \"ok\": %lu, \"ok_doStep\": %lu, \"ok_deserialize\": %lu, "
-           "\"ok_getFloat64\": %lu}\n", n_calls_total, n_ok_total, n_ok_step, n_ok_deserialize,
-           n_ok_get);
+           "\"ok_getFloat64\": %lu, \"ok_get_array\": %lu, \"ok_set_array\": %lu}\n",
+           n_calls_total, n_ok_total, n_ok_step, n_ok_deserialize, n_ok_get, n_ok_get_array,
+           n_ok_set_array);
     return 0;
 }

@@ -2,8 +2,9 @@
 
 fmi3_harness.c drives the FMI 3 entry points of one FMU's shipped sources, compiled under
 AddressSanitizer and UndefinedBehaviorSanitizer (no recovery), with seeded random call
-sequences (bad states, NULL pointers, wrong counts, unknown value references, extreme and
-non-finite values, corrupted, truncated, foreign or freed FMU states). It fails on any
+sequences (bad states, NULL pointers, wrong counts, unknown value references, array variables
+with right and wrong nValues into buffers of exactly nValues, extreme and non-finite values,
+corrupted, truncated, foreign or freed FMU states). It fails on any
 sanitizer report or leak, a status outside fmi3OK..fmi3Error, an fmi3Error without a logged
 error message, or a non-finite value returned with fmi3OK. The version-neutral core is fuzzed
 through the FMI 2 harness (test_fuzz_fmi2.py). A failing sequence prints its seed; replay it
@@ -51,4 +52,6 @@ def test_random_fmi3_call_sequences(name, n):
     stats = json.loads(r.stdout.strip().splitlines()[-1])
     # the sequences reach the interesting paths, not only refusals
     assert stats["ok_doStep"] >= n // 20 and stats["ok_deserialize"] >= n // 20, stats
+    # whole FMI 3 arrays were read and written (nValues = their elements)
+    assert stats["ok_get_array"] >= n // 20 and stats["ok_set_array"] >= n // 100, stats
     assert stats["ok"] < stats["calls"]  # and bad calls were made
