@@ -63,7 +63,15 @@ GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "r
                       "rt_n_der", "rt_category_names", "rt_invalidate", "rt_state_size",
                       "rt_state_write", "rt_state_check", "rt_model_info",
                       # bookkeeping on the instance itself (the fused one's own h and states)
-                      "rt_check_step", "rt_state_alloc", "rt_state_owned", "rt_state_free"}
+                      "rt_check_step", "rt_state_alloc", "rt_state_owned", "rt_state_free",
+                      # what the API layers share (runtime.h, last section): the state
+                      # machine, argument checks and FMU-state bookkeeping on the instance
+                      "rt_mode_label", "rt_fail", "rt_allowed", "rt_not_null", "rt_set_mode",
+                      "rt_init_instance", "rt_set_debug_logging", "rt_check_experiment",
+                      "rt_enter_initialization", "rt_check_set", "rt_set_value",
+                      "rt_check_count", "rt_set_states", "rt_set_time", "rt_check_do_step",
+                      "rt_fmu_state_get", "rt_fmu_state_usable", "rt_fmu_state_free",
+                      "rt_fmu_state_size", "rt_fmu_state_serialize", "rt_fmu_state_deserialize"}
 RENAMED_RT_SYMBOLS = {"rt_alloc_arrays", "rt_free_arrays", "rt_set_defaults", "rt_ensure_x0",
                       "rt_check_parameters", "rt_derivatives", "rt_outputs", "rt_get_real",
                       "rt_do_step", "rt_directional", "rt_state_read"}

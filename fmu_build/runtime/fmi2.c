@@ -1,4 +1,6 @@
-/* FMI 2.0 API (Model Exchange and Co-Simulation) on top of the generic runtime.
+/* FMI 2.0 API (Model Exchange and Co-Simulation) on top of the generic runtime: a thin mapping
+ * of the FMI 2 types, callbacks and statuses onto the core (runtime.h), which holds the state
+ * machine's checks, the argument checks and the FMU-state bookkeeping shared with fmi3.c.
  * State machine and argument checks follow the FMI 2.0.4 standard; every violation returns
  * fmi2Error with a log message and moves the instance to the error state, nothing aborts. */
 #include <math.h>
@@ -12,13 +14,6 @@ typedef struct {
     rt_instance S; /* first, so that rt_instance* and Fmi2Instance* convert */
     fmi2CallbackFunctions cb;
 } Fmi2Instance;
-
-#define ALIVE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
-#define READABLE (M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
-#define WRITABLE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE)
-#define ME_READABLE (M_INIT | M_EVENT | M_CONT | M_TERMINATED | M_ERROR)
-
-enum { ANY_TYPE = -1, ME_ONLY = 0, CS_ONLY = 1 };
 
 /* ---------------------------------------------------------------- callbacks */
 
@@ -49,50 +44,27 @@ static void cb_log(rt_instance* S, int status, const char* category, const char*
 /* ---------------------------------------------------------------- helpers */
 
 static fmi2Status fail(rt_instance* S) {
-    if (S->mode != M_FATAL) S->mode = M_ERROR;
+    rt_fail(S);
     return fmi2Error;
 }
 
 #define ERR(S, ...) (rt_log((S), RT_ERROR, LOG_ERROR, __VA_ARGS__), fail(S))
 
 /* Common entry check: non-NULL instance, allowed mode, right interface type. */
-static int allowed(rt_instance* S, const char* f, int mask, int type) {
-    if (!S) return 0;
-    if (type != ANY_TYPE && S->is_cs != type) {
-        ERR(S, "%s: this function is only for %s, but the instance is %s", f,
-            type == CS_ONLY ? "Co-Simulation" : "Model Exchange",
-            S->is_cs ? "Co-Simulation" : "Model Exchange");
-        return 0;
-    }
-    if (!(S->mode & mask)) {
-        ERR(S, "%s must not be called in state %s", f, rt_mode_name(S->mode));
-        return 0;
-    }
-    return 1;
-}
+#define BEGIN(F, MASK, TYPE)                                                   \
+    rt_instance* S = (rt_instance*)c;                                          \
+    if (!S) return fmi2Error;                                                  \
+    if (rt_allowed(S, #F, (MASK), (TYPE)) != RT_OK) return fmi2Error;
 
-#define BEGIN(F, MASK, TYPE)                                  \
-    rt_instance* S = (rt_instance*)c;                         \
-    if (!S) return fmi2Error;                                 \
-    if (!allowed(S, #F, (MASK), (TYPE))) return fmi2Error;
+#define NOT_NULL(P, F) \
+    if (rt_not_null(S, F, (P), #P) != RT_OK) return fmi2Error;
 
-#define NOT_NULL(P, F)                                                  \
-    if (!(P)) return ERR(S, "%s: argument %s must not be NULL", F, #P);
+/* a core call that logged and failed */
+#define CHECKED(CALL) ((CALL) == RT_OK ? fmi2OK : fmi2Error)
 
 static fmi2Status set_mode(rt_instance* S, int mode) {
-    rt_log(S, RT_OK, LOG_EVENTS, "%s -> %s", rt_mode_name(S->mode), rt_mode_name(mode));
-    S->mode = mode;
+    rt_set_mode(S, mode);
     return fmi2OK;
-}
-
-static const char* kind_name(rt_var_kind k) {
-    switch (k) {
-    case V_TIME: return "the independent variable";
-    case V_X: return "a state";
-    case V_DX: return "a state derivative";
-    case V_Y: return "an output";
-    default: return "not settable";
-    }
 }
 
 /* ---------------------------------------------------------------- common functions */
@@ -103,27 +75,9 @@ const char* fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    size_t i;
-    int j;
-    unsigned mask = 0;
-    BEGIN(fmi2SetDebugLogging, ALIVE, ANY_TYPE)
-    if (nCategories == 0) {
-        S->log_mask = loggingOn ? ~0u : 0u;
-        return fmi2OK;
-    }
-    NOT_NULL(categories, "fmi2SetDebugLogging")
-    for (i = 0; i < nCategories; i++) {
-        unsigned bit = 0;
-        for (j = 0; j < RT_N_CATEGORIES && categories[i]; j++)
-            if (strcmp(categories[i], rt_category_names[j]) == 0) bit = 1u << j;
-        if (!bit)
-            return ERR(S, "fmi2SetDebugLogging: unknown log category '%s'",
-                       categories[i] ? categories[i] : "(null)");
-        mask |= bit;
-    }
-    if (loggingOn) S->log_mask |= mask;
-    else S->log_mask &= ~mask;
-    return fmi2OK;
+    BEGIN(fmi2SetDebugLogging, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_set_debug_logging(S, "fmi2SetDebugLogging", loggingOn, nCategories,
+                                        categories));
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -169,15 +123,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     memset(I, 0, sizeof *I);
     I->cb = *functions;
     S = &I->S;
-    S->m = m;
     S->alloc = cb_alloc;
     S->dealloc = cb_free;
     S->log = cb_log;
     S->fmi_callbacks = &I->cb;
-    S->is_cs = fmuType == fmi2CoSimulation;
-    S->mode = M_INSTANTIATED;
-    S->log_mask = LOG_WARNING | LOG_DISCARD | LOG_ERROR | LOG_FATAL;
-    if (loggingOn) S->log_mask = ~0u;
+    rt_init_instance(S, m, fmuType == fmi2CoSimulation, loggingOn);
     n = strlen(instanceName) + 1;
     S->name = (char*)functions->allocateMemory(n, 1);
     if (!S->name) {
@@ -212,27 +162,23 @@ void fmi2FreeInstance(fmi2Component c) {
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    BEGIN(fmi2SetupExperiment, M_INSTANTIATED, ANY_TYPE)
+    BEGIN(fmi2SetupExperiment, M_INSTANTIATED, RT_ANY_TYPE)
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime))
-        return ERR(S, "fmi2SetupExperiment: startTime = %g is not finite", startTime);
-    if (stopTimeDefined && !(stopTime >= startTime))
-        return ERR(S, "fmi2SetupExperiment: stopTime = %g is before startTime = %g", stopTime,
-                   startTime);
+    if (rt_check_experiment(S, "fmi2SetupExperiment", startTime, stopTimeDefined, stopTime))
+        return fmi2Error;
     S->t = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    BEGIN(fmi2EnterInitializationMode, M_INSTANTIATED, ANY_TYPE)
-    S->x0_pending = 1;
-    rt_invalidate(S);
-    return set_mode(S, M_INIT);
+    BEGIN(fmi2EnterInitializationMode, M_INSTANTIATED, RT_ANY_TYPE)
+    rt_enter_initialization(S);
+    return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    BEGIN(fmi2ExitInitializationMode, M_INIT, ANY_TYPE)
+    BEGIN(fmi2ExitInitializationMode, M_INIT, RT_ANY_TYPE)
     if (rt_check_parameters(S) != RT_OK) return fail(S);
     S->x0_pending = 1;
     if (rt_ensure_x0(S) != RT_OK) return fail(S); /* also checks that x0 is finite */
@@ -240,12 +186,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN(fmi2Terminate, M_EVENT | M_CONT | M_STEP_COMPLETE, ANY_TYPE)
+    BEGIN(fmi2Terminate, M_EVENT | M_CONT | M_STEP_COMPLETE, RT_ANY_TYPE)
     return set_mode(S, M_TERMINATED);
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    BEGIN(fmi2Reset, ALIVE, ANY_TYPE)
+    BEGIN(fmi2Reset, M_ALIVE, RT_ANY_TYPE)
     rt_set_defaults(S);
     return set_mode(S, M_INSTANTIATED);
 }
@@ -264,7 +210,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                        fmi2Real value[]) {
     size_t k;
     int i, st;
-    BEGIN(fmi2GetReal, READABLE, ANY_TYPE)
+    BEGIN(fmi2GetReal, M_READABLE, RT_ANY_TYPE)
     if (nvr == 0) return fmi2OK;
     NOT_NULL(vr, "fmi2GetReal")
     NOT_NULL(value, "fmi2GetReal")
@@ -280,46 +226,21 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     size_t k;
-    int i;
-    BEGIN(fmi2SetReal, WRITABLE, ANY_TYPE)
+    BEGIN(fmi2SetReal, M_WRITABLE, RT_ANY_TYPE)
     if (nvr == 0) return fmi2OK;
     NOT_NULL(vr, "fmi2SetReal")
     NOT_NULL(value, "fmi2SetReal")
     /* check everything first so that a rejected call changes nothing */
-    for (k = 0; k < nvr; k++) {
-        rt_var_kind kind = rt_classify(S->m, vr[k], &i);
-        const char* name = rt_var_name(S->m, vr[k]);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "fmi2SetReal: unknown value reference %u", (unsigned)vr[k]);
-        if (kind != V_U && kind != V_P && kind != V_STEP)
-            return ERR(S, "fmi2SetReal: %s (vr %u) is %s and cannot be set", name,
-                       (unsigned)vr[k], kind_name(kind));
-        if (!isfinite(value[k]))
-            return ERR(S, "fmi2SetReal: %s = %g (vr %u) is not finite", name, value[k],
-                       (unsigned)vr[k]);
-        if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
-            return ERR(S, "fmi2SetReal: parameter %s (vr %u) is fixed and cannot be set in %s",
-                       name, (unsigned)vr[k], rt_mode_name(S->mode));
-        if (kind == V_STEP && rt_check_step(S, value[k]) != RT_OK) return fail(S);
-    }
-    for (k = 0; k < nvr; k++) {
-        switch (rt_classify(S->m, vr[k], &i)) {
-        case V_U: S->u[i] = value[k]; break;
-        case V_P:
-            S->p[i] = value[k];
-            S->x0_pending = 1;
-            break;
-        case V_STEP: S->h = value[k]; break;
-        default: break;
-        }
-    }
+    for (k = 0; k < nvr; k++)
+        if (rt_check_set(S, "fmi2SetReal", vr[k], value[k], vr[k]) != RT_OK) return fmi2Error;
+    for (k = 0; k < nvr; k++) rt_set_value(S, vr[k], value[k]);
     rt_invalidate(S);
     return fmi2OK;
 }
 
 /* No Integer/Boolean/String variables: any value reference is unknown. */
 #define NO_VARIABLES(F, MASK)                                                            \
-    BEGIN(F, MASK, ANY_TYPE)                                                             \
+    BEGIN(F, MASK, RT_ANY_TYPE)                                                             \
     if (nvr == 0) return fmi2OK;                                                         \
     NOT_NULL(vr, #F)                                                                     \
     NOT_NULL(value, #F)                                                                  \
@@ -328,120 +249,74 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-    NO_VARIABLES(fmi2GetInteger, READABLE)
+    NO_VARIABLES(fmi2GetInteger, M_READABLE)
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    NO_VARIABLES(fmi2GetBoolean, READABLE)
+    NO_VARIABLES(fmi2GetBoolean, M_READABLE)
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
-    NO_VARIABLES(fmi2GetString, READABLE)
+    NO_VARIABLES(fmi2GetString, M_READABLE)
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-    NO_VARIABLES(fmi2SetInteger, WRITABLE)
+    NO_VARIABLES(fmi2SetInteger, M_WRITABLE)
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    NO_VARIABLES(fmi2SetBoolean, WRITABLE)
+    NO_VARIABLES(fmi2SetBoolean, M_WRITABLE)
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
-    NO_VARIABLES(fmi2SetString, WRITABLE)
+    NO_VARIABLES(fmi2SetString, M_WRITABLE)
 }
 
 /* ---------------------------------------------------------------- FMU state */
 
 /* FMU states are the instance's own allocations (freed with it); any other pointer is refused
- * without being read. */
-#define OWNED_STATE(P, F)                                                                  \
-    if (!rt_state_owned(S, (P)))                                                           \
-        return ERR(S, "%s: the FMU state %p was not created by this instance (or was freed)", \
-                   F, (const void*)(P));
+ * without being read (rt_fmu_state_*). */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
-    void* buf;
-    BEGIN(fmi2GetFMUstate, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUstate, "fmi2GetFMUstate")
-    buf = *FMUstate;
-    if (buf) {
-        OWNED_STATE(buf, "fmi2GetFMUstate")
-        if (rt_state_check(S, buf, rt_state_size(S)) != RT_OK)
-            return ERR(S, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
-    } else {
-        buf = rt_state_alloc(S);
-        if (!buf) return ERR(S, "fmi2GetFMUstate: out of memory");
-    }
-    rt_state_write(S, buf);
-    *FMUstate = buf;
-    return fmi2OK;
+    BEGIN(fmi2GetFMUstate, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_get(S, "fmi2GetFMUstate", "FMUstate", FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    BEGIN(fmi2SetFMUstate, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUstate, "fmi2SetFMUstate")
-    OWNED_STATE(FMUstate, "fmi2SetFMUstate")
-    if (rt_state_check(S, FMUstate, rt_state_size(S)) != RT_OK) return fail(S);
+    BEGIN(fmi2SetFMUstate, M_ALIVE, RT_ANY_TYPE)
+    if (rt_fmu_state_usable(S, "fmi2SetFMUstate", "FMUstate", FMUstate) != RT_OK)
+        return fmi2Error;
     rt_state_read(S, FMUstate);
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
-    BEGIN(fmi2FreeFMUstate, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUstate, "fmi2FreeFMUstate")
-    if (!*FMUstate) return fmi2OK; /* the standard: a null pointer is ignored */
-    OWNED_STATE(*FMUstate, "fmi2FreeFMUstate")
-    rt_state_free(S, *FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    BEGIN(fmi2FreeFMUstate, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_free(S, "fmi2FreeFMUstate", "FMUstate", FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t* size) {
-    BEGIN(fmi2SerializedFMUstateSize, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUstate, "fmi2SerializedFMUstateSize")
-    NOT_NULL(size, "fmi2SerializedFMUstateSize")
-    OWNED_STATE(FMUstate, "fmi2SerializedFMUstateSize")
-    *size = rt_state_size(S);
-    return fmi2OK;
+    BEGIN(fmi2SerializedFMUstateSize, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_size(S, "fmi2SerializedFMUstateSize", "FMUstate", FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size) {
-    BEGIN(fmi2SerializeFMUstate, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUstate, "fmi2SerializeFMUstate")
-    NOT_NULL(serializedState, "fmi2SerializeFMUstate")
-    if (size < rt_state_size(S))
-        return ERR(S, "fmi2SerializeFMUstate: buffer of %lu bytes is too small, need %lu",
-                   (unsigned long)size, (unsigned long)rt_state_size(S));
-    OWNED_STATE(FMUstate, "fmi2SerializeFMUstate")
-    if (rt_state_check(S, FMUstate, rt_state_size(S)) != RT_OK) return fail(S);
-    memcpy(serializedState, FMUstate, rt_state_size(S));
-    return fmi2OK;
+    BEGIN(fmi2SerializeFMUstate, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_serialize(S, "fmi2SerializeFMUstate", "FMUstate", FMUstate,
+                                          serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate* FMUstate) {
-    void* buf;
-    BEGIN(fmi2DeSerializeFMUstate, ALIVE, ANY_TYPE)
-    NOT_NULL(serializedState, "fmi2DeSerializeFMUstate")
-    NOT_NULL(FMUstate, "fmi2DeSerializeFMUstate")
-    if (rt_state_check(S, serializedState, size) != RT_OK) return fail(S);
-    buf = *FMUstate;
-    if (buf) {
-        OWNED_STATE(buf, "fmi2DeSerializeFMUstate")
-    } else {
-        buf = rt_state_alloc(S);
-        if (!buf) return ERR(S, "fmi2DeSerializeFMUstate: out of memory");
-    }
-    memcpy(buf, serializedState, rt_state_size(S));
-    *FMUstate = buf;
-    return fmi2OK;
+    BEGIN(fmi2DeSerializeFMUstate, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_deserialize(S, "fmi2DeSerializeFMUstate", "FMUstate",
+                                            serializedState, size, FMUstate));
 }
 
 /* ---------------------------------------------------------------- directional derivatives */
@@ -453,7 +328,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     const char* F = "fmi2GetDirectionalDerivative";
     size_t k;
     int i;
-    BEGIN(fmi2GetDirectionalDerivative, READABLE, ANY_TYPE)
+    BEGIN(fmi2GetDirectionalDerivative, M_READABLE, RT_ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
     if (nUnknown == 0) return fmi2OK;
     NOT_NULL(vUnknown_ref, F)
@@ -499,12 +374,12 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 /* ---------------------------------------------------------------- Model Exchange */
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    BEGIN(fmi2EnterEventMode, M_EVENT | M_CONT, ME_ONLY)
+    BEGIN(fmi2EnterEventMode, M_EVENT | M_CONT, RT_ME_ONLY)
     return set_mode(S, M_EVENT);
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* eventInfo) {
-    BEGIN(fmi2NewDiscreteStates, M_EVENT, ME_ONLY)
+    BEGIN(fmi2NewDiscreteStates, M_EVENT, RT_ME_ONLY)
     NOT_NULL(eventInfo, "fmi2NewDiscreteStates")
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
@@ -516,7 +391,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* eventInfo) {
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    BEGIN(fmi2EnterContinuousTimeMode, M_EVENT, ME_ONLY)
+    BEGIN(fmi2EnterContinuousTimeMode, M_EVENT, RT_ME_ONLY)
     return set_mode(S, M_CONT);
 }
 
@@ -524,7 +399,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
                                        fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean* enterEventMode,
                                        fmi2Boolean* terminateSimulation) {
-    BEGIN(fmi2CompletedIntegratorStep, M_CONT, ME_ONLY)
+    BEGIN(fmi2CompletedIntegratorStep, M_CONT, RT_ME_ONLY)
     (void)noSetFMUStatePriorToCurrentPoint;
     NOT_NULL(enterEventMode, "fmi2CompletedIntegratorStep")
     NOT_NULL(terminateSimulation, "fmi2CompletedIntegratorStep")
@@ -534,42 +409,19 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    BEGIN(fmi2SetTime, M_EVENT | M_CONT, ME_ONLY)
-    if (!isfinite(time)) return ERR(S, "fmi2SetTime: time = %g is not finite", time);
-    S->t = time; /* the plants are time-invariant: caches stay valid */
-    return fmi2OK;
+    BEGIN(fmi2SetTime, M_EVENT | M_CONT, RT_ME_ONLY)
+    return CHECKED(rt_set_time(S, "fmi2SetTime", time));
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    size_t k;
-    BEGIN(fmi2SetContinuousStates, M_CONT, ME_ONLY)
-    if (nx != (size_t)S->m->nx)
-        return ERR(S, "fmi2SetContinuousStates: nx = %lu, but the model has %d states",
-                   (unsigned long)nx, S->m->nx);
-    if (nx == 0) return fmi2OK;
-    NOT_NULL(x, "fmi2SetContinuousStates")
-    for (k = 0; k < nx; k++)
-        if (!isfinite(x[k]))
-            return ERR(S, "fmi2SetContinuousStates: %s = %g is not finite", S->m->names[1 + k],
-                       x[k]);
-    memcpy(S->x, x, nx * sizeof(double));
-    rt_invalidate(S);
-    return fmi2OK;
-}
-
-static fmi2Status check_n(rt_instance* S, const char* f, const void* p, size_t n, size_t want,
-                          const char* what) {
-    if (n != want)
-        return ERR(S, "%s: %s = %lu, but the model has %lu", f, what, (unsigned long)n,
-                   (unsigned long)want);
-    if (n > 0 && !p) return ERR(S, "%s: the array argument must not be NULL", f);
-    return fmi2OK;
+    BEGIN(fmi2SetContinuousStates, M_CONT, RT_ME_ONLY)
+    return CHECKED(rt_set_states(S, "fmi2SetContinuousStates", x, nx, "nx"));
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     int st;
-    BEGIN(fmi2GetDerivatives, ME_READABLE, ME_ONLY)
-    if (check_n(S, "fmi2GetDerivatives", derivatives, nx, (size_t)S->m->nx, "nx")) return fmi2Error;
+    BEGIN(fmi2GetDerivatives, M_ME_READABLE, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi2GetDerivatives", derivatives, nx, (size_t)S->m->nx, "nx")) return fmi2Error;
     st = rt_derivatives(S);
     if (st != RT_OK) return status_of(S, st);
     if (nx) memcpy(derivatives, S->xdot, nx * sizeof(double));
@@ -577,13 +429,13 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    BEGIN(fmi2GetEventIndicators, ME_READABLE, ME_ONLY)
-    return check_n(S, "fmi2GetEventIndicators", eventIndicators, ni, 0, "ni");
+    BEGIN(fmi2GetEventIndicators, M_ME_READABLE, RT_ME_ONLY)
+    return CHECKED(rt_check_count(S, "fmi2GetEventIndicators", eventIndicators, ni, 0, "ni"));
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    BEGIN(fmi2GetContinuousStates, ME_READABLE, ME_ONLY)
-    if (check_n(S, "fmi2GetContinuousStates", x, nx, (size_t)S->m->nx, "nx")) return fmi2Error;
+    BEGIN(fmi2GetContinuousStates, M_ME_READABLE, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi2GetContinuousStates", x, nx, (size_t)S->m->nx, "nx")) return fmi2Error;
     if (rt_ensure_x0(S) != RT_OK) return fail(S);
     if (nx) memcpy(x, S->x, nx * sizeof(double));
     return fmi2OK;
@@ -591,8 +443,8 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     size_t k;
-    BEGIN(fmi2GetNominalsOfContinuousStates, ME_READABLE | M_INSTANTIATED, ME_ONLY)
-    if (check_n(S, "fmi2GetNominalsOfContinuousStates", x_nominal, nx, (size_t)S->m->nx, "nx"))
+    BEGIN(fmi2GetNominalsOfContinuousStates, M_ME_READABLE | M_INSTANTIATED, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi2GetNominalsOfContinuousStates", x_nominal, nx, (size_t)S->m->nx, "nx"))
         return fmi2Error;
     for (k = 0; k < nx; k++) x_nominal[k] = 1.0;
     return fmi2OK;
@@ -603,7 +455,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
-    BEGIN(fmi2SetRealInputDerivatives, ALIVE, CS_ONLY)
+    BEGIN(fmi2SetRealInputDerivatives, M_ALIVE, RT_CS_ONLY)
     (void)vr;
     (void)nvr;
     (void)order;
@@ -614,7 +466,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[]) {
-    BEGIN(fmi2GetRealOutputDerivatives, ALIVE, CS_ONLY)
+    BEGIN(fmi2GetRealOutputDerivatives, M_ALIVE, RT_CS_ONLY)
     (void)vr;
     (void)nvr;
     (void)order;
@@ -626,19 +478,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     double t0 = currentCommunicationPoint, H = communicationStepSize;
-    BEGIN(fmi2DoStep, M_STEP_COMPLETE, CS_ONLY)
+    BEGIN(fmi2DoStep, M_STEP_COMPLETE, RT_CS_ONLY)
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!(H > 0.0) || !isfinite(H))
-        return ERR(S, "fmi2DoStep: communicationStepSize = %g must be positive and finite", H);
-    if (!isfinite(t0) || fabs(t0 - S->t) > 1e-9 * (1.0 + fabs(S->t)))
-        return ERR(S, "fmi2DoStep: currentCommunicationPoint = %.17g differs from the FMU time %.17g",
-                   t0, S->t);
+    if (rt_check_do_step(S, "fmi2DoStep", t0, H) != RT_OK) return fmi2Error;
     if (rt_do_step(S, t0, H) != RT_OK) return fail(S);
     return fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    BEGIN(fmi2CancelStep, ALIVE, CS_ONLY)
+    BEGIN(fmi2CancelStep, M_ALIVE, RT_CS_ONLY)
     return ERR(S, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending, nothing to cancel");
 }
 
@@ -653,7 +501,7 @@ static fmi2Status no_status(rt_instance* S, const char* f, int kind) {
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* value) {
-    BEGIN(fmi2GetStatus, STATUS_MASK, CS_ONLY)
+    BEGIN(fmi2GetStatus, STATUS_MASK, RT_CS_ONLY)
     NOT_NULL(value, "fmi2GetStatus")
     if (s != fmi2DoStepStatus) return no_status(S, "fmi2GetStatus", (int)s);
     *value = fmi2OK;
@@ -661,7 +509,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* va
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* value) {
-    BEGIN(fmi2GetRealStatus, STATUS_MASK, CS_ONLY)
+    BEGIN(fmi2GetRealStatus, STATUS_MASK, RT_CS_ONLY)
     NOT_NULL(value, "fmi2GetRealStatus")
     if (s != fmi2LastSuccessfulTime) return no_status(S, "fmi2GetRealStatus", (int)s);
     *value = S->t;
@@ -669,13 +517,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* 
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value) {
-    BEGIN(fmi2GetIntegerStatus, STATUS_MASK, CS_ONLY)
+    BEGIN(fmi2GetIntegerStatus, STATUS_MASK, RT_CS_ONLY)
     (void)value;
     return no_status(S, "fmi2GetIntegerStatus", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value) {
-    BEGIN(fmi2GetBooleanStatus, STATUS_MASK, CS_ONLY)
+    BEGIN(fmi2GetBooleanStatus, STATUS_MASK, RT_CS_ONLY)
     NOT_NULL(value, "fmi2GetBooleanStatus")
     if (s != fmi2Terminated) return no_status(S, "fmi2GetBooleanStatus", (int)s);
     *value = fmi2False;
@@ -683,7 +531,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* value) {
-    BEGIN(fmi2GetStringStatus, STATUS_MASK, CS_ONLY)
+    BEGIN(fmi2GetStringStatus, STATUS_MASK, RT_CS_ONLY)
     (void)value;
     return no_status(S, "fmi2GetStringStatus", (int)s);
 }

@@ -24,14 +24,6 @@ typedef struct {
     fmi3LogMessageCallback logMessage;
 } Fmi3Instance;
 
-/* M_STEP_COMPLETE is FMI 3's Step Mode. */
-#define ALIVE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
-#define READABLE (M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
-#define WRITABLE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE)
-#define ME_READABLE (M_INIT | M_EVENT | M_CONT | M_TERMINATED | M_ERROR)
-
-enum { ANY_TYPE = -1, ME_ONLY = 0, CS_ONLY = 1 };
-
 /* ---------------------------------------------------------------- callbacks */
 
 /* FMI 3 has no memory callbacks: the FMU uses the C library's allocator. */
@@ -58,54 +50,33 @@ static void cb_log(rt_instance* S, int status, const char* category, const char*
 
 /* ---------------------------------------------------------------- helpers */
 
-/* The core's mode names, with FMI 3's name of the Co-Simulation step state. */
+/* The core's mode names, with FMI 3's name of the Co-Simulation step state (M_STEP_COMPLETE
+ * is FMI 3's Step Mode). */
 static const char* mode_name(int mode) {
     return mode == M_STEP_COMPLETE ? "stepMode" : rt_mode_name(mode);
 }
 
 static fmi3Status fail(rt_instance* S) {
-    if (S->mode != M_FATAL) S->mode = M_ERROR;
+    rt_fail(S);
     return fmi3Error;
 }
 
 #define ERR(S, ...) (rt_log((S), RT_ERROR, LOG_ERROR, __VA_ARGS__), fail(S))
 
-static int allowed(rt_instance* S, const char* f, int mask, int type) {
-    if (type != ANY_TYPE && S->is_cs != type) {
-        ERR(S, "%s: this function is only for %s, but the instance is %s", f,
-            type == CS_ONLY ? "Co-Simulation" : "Model Exchange",
-            S->is_cs ? "Co-Simulation" : "Model Exchange");
-        return 0;
-    }
-    if (!(S->mode & mask)) {
-        ERR(S, "%s must not be called in state %s", f, mode_name(S->mode));
-        return 0;
-    }
-    return 1;
-}
+#define BEGIN(F, MASK, TYPE)                                                   \
+    rt_instance* S = (rt_instance*)instance;                                   \
+    if (!S) return fmi3Error;                                                  \
+    if (rt_allowed(S, #F, (MASK), (TYPE)) != RT_OK) return fmi3Error;
 
-#define BEGIN(F, MASK, TYPE)                                  \
-    rt_instance* S = (rt_instance*)instance;                  \
-    if (!S) return fmi3Error;                                 \
-    if (!allowed(S, #F, (MASK), (TYPE))) return fmi3Error;
+#define NOT_NULL(P, F) \
+    if (rt_not_null(S, F, (P), #P) != RT_OK) return fmi3Error;
 
-#define NOT_NULL(P, F)                                                  \
-    if (!(P)) return ERR(S, "%s: argument %s must not be NULL", F, #P);
+/* a core call that logged and failed */
+#define CHECKED(CALL) ((CALL) == RT_OK ? fmi3OK : fmi3Error)
 
 static fmi3Status set_mode(rt_instance* S, int mode) {
-    rt_log(S, RT_OK, LOG_EVENTS, "%s -> %s", mode_name(S->mode), mode_name(mode));
-    S->mode = mode;
+    rt_set_mode(S, mode);
     return fmi3OK;
-}
-
-static const char* kind_name(rt_var_kind k) {
-    switch (k) {
-    case V_TIME: return "the independent variable";
-    case V_X: return "a state";
-    case V_DX: return "a state derivative";
-    case V_Y: return "an output";
-    default: return "not settable";
-    }
 }
 
 static const char* const type_names[] = {"Float64", "Int32", "Boolean"};
@@ -145,15 +116,6 @@ static fmi3Status count_values(rt_instance* S, const char* f, const fmi3ValueRef
     return fmi3OK;
 }
 
-/* The name of continuous state k (the core's order), for messages. */
-static const char* state_name(const rt_model* m, int k) {
-    unsigned vr, n = rt_n_vr(m);
-    int i;
-    for (vr = 0; vr < n; vr++)
-        if (rt_classify(m, vr, &i) == V_X && i == k) return rt_var_name(m, vr);
-    return "?";
-}
-
 /* A runtime status as the FMI 3.0 status (numerically equal): RT_DISCARD leaves the instance
  * usable, anything else but RT_OK moves it to the error state. */
 static fmi3Status status_of(rt_instance* S, int status) {
@@ -168,27 +130,9 @@ const char* fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    size_t i;
-    int j;
-    unsigned mask = 0;
-    BEGIN(fmi3SetDebugLogging, ALIVE, ANY_TYPE)
-    if (nCategories == 0) {
-        S->log_mask = loggingOn ? ~0u : 0u;
-        return fmi3OK;
-    }
-    NOT_NULL(categories, "fmi3SetDebugLogging")
-    for (i = 0; i < nCategories; i++) {
-        unsigned bit = 0;
-        for (j = 0; j < RT_N_CATEGORIES && categories[i]; j++)
-            if (strcmp(categories[i], rt_category_names[j]) == 0) bit = 1u << j;
-        if (!bit)
-            return ERR(S, "fmi3SetDebugLogging: unknown log category '%s'",
-                       categories[i] ? categories[i] : "(null)");
-        mask |= bit;
-    }
-    if (loggingOn) S->log_mask |= mask;
-    else S->log_mask &= ~mask;
-    return fmi3OK;
+    BEGIN(fmi3SetDebugLogging, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_set_debug_logging(S, "fmi3SetDebugLogging", loggingOn, nCategories,
+                                        categories));
 }
 
 /* FMI 3 passes resourcePath as a native path (FMI 2: a file URI, which the core reads):
@@ -258,15 +202,12 @@ static fmi3Instance instantiate(const char* f, int is_cs, fmi3String instanceNam
     I->logMessage = logMessage;
     S = &I->S;
     memcpy(S->name, instanceName, n);
-    S->m = m;
     S->alloc = std_alloc;
     S->dealloc = std_free;
     S->log = cb_log;
     S->fmi_callbacks = NULL;
-    S->is_cs = is_cs;
-    S->mode = M_INSTANTIATED;
-    S->log_mask = LOG_WARNING | LOG_DISCARD | LOG_ERROR | LOG_FATAL;
-    if (loggingOn) S->log_mask = ~0u;
+    S->mode_name = mode_name;
+    rt_init_instance(S, m, is_cs, loggingOn);
     uri = path_to_uri(resourcePath);
     if (resourcePath && !uri) {
         free(S->name);
@@ -349,22 +290,19 @@ void fmi3FreeInstance(fmi3Instance instance) {
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    BEGIN(fmi3EnterInitializationMode, M_INSTANTIATED, ANY_TYPE)
+    BEGIN(fmi3EnterInitializationMode, M_INSTANTIATED, RT_ANY_TYPE)
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime))
-        return ERR(S, "fmi3EnterInitializationMode: startTime = %g is not finite", startTime);
-    if (stopTimeDefined && !(stopTime >= startTime))
-        return ERR(S, "fmi3EnterInitializationMode: stopTime = %g is before startTime = %g",
-                   stopTime, startTime);
+    if (rt_check_experiment(S, "fmi3EnterInitializationMode", startTime, stopTimeDefined,
+                            stopTime) != RT_OK)
+        return fmi3Error;
     S->t = startTime;
-    S->x0_pending = 1;
-    rt_invalidate(S);
-    return set_mode(S, M_INIT);
+    rt_enter_initialization(S);
+    return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    BEGIN(fmi3ExitInitializationMode, M_INIT, ANY_TYPE)
+    BEGIN(fmi3ExitInitializationMode, M_INIT, RT_ANY_TYPE)
     if (rt_check_parameters(S) != RT_OK) return fail(S);
     S->x0_pending = 1;
     if (rt_ensure_x0(S) != RT_OK) return fail(S); /* also checks that x0 is finite */
@@ -372,17 +310,17 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    BEGIN(fmi3EnterEventMode, M_EVENT | M_CONT, ME_ONLY)
+    BEGIN(fmi3EnterEventMode, M_EVENT | M_CONT, RT_ME_ONLY)
     return set_mode(S, M_EVENT);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN(fmi3Terminate, M_EVENT | M_CONT | M_STEP_COMPLETE, ANY_TYPE)
+    BEGIN(fmi3Terminate, M_EVENT | M_CONT | M_STEP_COMPLETE, RT_ANY_TYPE)
     return set_mode(S, M_TERMINATED);
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
-    BEGIN(fmi3Reset, ALIVE, ANY_TYPE)
+    BEGIN(fmi3Reset, M_ALIVE, RT_ANY_TYPE)
     rt_set_defaults(S);
     return set_mode(S, M_INSTANTIATED);
 }
@@ -396,7 +334,7 @@ static fmi3Status get_values(fmi3Instance instance, const char* F, int type,
     size_t k, j, pos = 0;
     int st;
     double x;
-    BEGIN(F, READABLE, ANY_TYPE)
+    BEGIN(F, M_READABLE, RT_ANY_TYPE)
     if (count_values(S, F, vr, nvr, nValues, type, "nValues") != fmi3OK) return fmi3Error;
     if (nValues == 0) return fmi3OK;
     NOT_NULL(values, F)
@@ -425,8 +363,8 @@ static fmi3Status set_values(fmi3Instance instance, const char* F, int type,
                              const fmi3ValueReference vr[], size_t nvr, const void* values,
                              size_t nValues) {
     size_t k, j, pos;
-    int i, pass;
-    BEGIN(F, WRITABLE, ANY_TYPE)
+    int pass;
+    BEGIN(F, M_WRITABLE, RT_ANY_TYPE)
     if (count_values(S, F, vr, nvr, nValues, type, "nValues") != fmi3OK) return fmi3Error;
     if (nValues == 0) return fmi3OK;
     NOT_NULL(values, F)
@@ -436,26 +374,8 @@ static fmi3Status set_values(fmi3Instance instance, const char* F, int type,
             for (j = 0; j < v->n; j++, pos++) {
                 unsigned e = rt_fmi3_elements[v->offset + j];
                 double x = value_at(type, values, pos);
-                rt_var_kind kind = rt_classify(S->m, e, &i);
-                const char* name = rt_var_name(S->m, e);
-                if (pass == 1) {
-                    if (kind == V_U) S->u[i] = x;
-                    else if (kind == V_P) {
-                        S->p[i] = x;
-                        S->x0_pending = 1;
-                    } else if (kind == V_STEP) S->h = x;
-                    continue;
-                }
-                if (kind != V_U && kind != V_P && kind != V_STEP)
-                    return ERR(S, "%s: %s (vr %u) is %s and cannot be set", F, name,
-                               (unsigned)vr[k], kind_name(kind));
-                if (!isfinite(x))
-                    return ERR(S, "%s: %s = %g (vr %u) is not finite", F, name, x,
-                               (unsigned)vr[k]);
-                if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
-                    return ERR(S, "%s: parameter %s (vr %u) is fixed and cannot be set in %s", F,
-                               name, (unsigned)vr[k], mode_name(S->mode));
-                if (kind == V_STEP && rt_check_step(S, x) != RT_OK) return fail(S);
+                if (pass == 1) rt_set_value(S, e, x);
+                else if (rt_check_set(S, F, e, x, vr[k]) != RT_OK) return fmi3Error;
             }
         }
     }
@@ -483,7 +403,7 @@ SETTER(fmi3SetBoolean, fmi3Boolean, T_BOOLEAN)
 
 /* The models have no variables of the other types: any value reference is of another type. */
 #define NO_VARIABLES(F, MASK)                                                            \
-    BEGIN(F, MASK, ANY_TYPE)                                                             \
+    BEGIN(F, MASK, RT_ANY_TYPE)                                                             \
     (void)values;                                                                        \
     (void)nValues;                                                                       \
     if (nvr == 0) return fmi3OK;                                                         \
@@ -506,30 +426,30 @@ SETTER(fmi3SetBoolean, fmi3Boolean, T_BOOLEAN)
         NO_VARIABLES(F, MASK)                                                            \
     }
 
-NO_GET(fmi3GetFloat32, fmi3Float32, READABLE)
-NO_GET(fmi3GetInt8, fmi3Int8, READABLE)
-NO_GET(fmi3GetUInt8, fmi3UInt8, READABLE)
-NO_GET(fmi3GetInt16, fmi3Int16, READABLE)
-NO_GET(fmi3GetUInt16, fmi3UInt16, READABLE)
-NO_GET(fmi3GetUInt32, fmi3UInt32, READABLE)
-NO_GET(fmi3GetInt64, fmi3Int64, READABLE)
-NO_GET(fmi3GetUInt64, fmi3UInt64, READABLE)
-NO_GET(fmi3GetString, fmi3String, READABLE)
-NO_SET(fmi3SetFloat32, fmi3Float32, WRITABLE)
-NO_SET(fmi3SetInt8, fmi3Int8, WRITABLE)
-NO_SET(fmi3SetUInt8, fmi3UInt8, WRITABLE)
-NO_SET(fmi3SetInt16, fmi3Int16, WRITABLE)
-NO_SET(fmi3SetUInt16, fmi3UInt16, WRITABLE)
-NO_SET(fmi3SetUInt32, fmi3UInt32, WRITABLE)
-NO_SET(fmi3SetInt64, fmi3Int64, WRITABLE)
-NO_SET(fmi3SetUInt64, fmi3UInt64, WRITABLE)
-NO_SET(fmi3SetString, fmi3String, WRITABLE)
+NO_GET(fmi3GetFloat32, fmi3Float32, M_READABLE)
+NO_GET(fmi3GetInt8, fmi3Int8, M_READABLE)
+NO_GET(fmi3GetUInt8, fmi3UInt8, M_READABLE)
+NO_GET(fmi3GetInt16, fmi3Int16, M_READABLE)
+NO_GET(fmi3GetUInt16, fmi3UInt16, M_READABLE)
+NO_GET(fmi3GetUInt32, fmi3UInt32, M_READABLE)
+NO_GET(fmi3GetInt64, fmi3Int64, M_READABLE)
+NO_GET(fmi3GetUInt64, fmi3UInt64, M_READABLE)
+NO_GET(fmi3GetString, fmi3String, M_READABLE)
+NO_SET(fmi3SetFloat32, fmi3Float32, M_WRITABLE)
+NO_SET(fmi3SetInt8, fmi3Int8, M_WRITABLE)
+NO_SET(fmi3SetUInt8, fmi3UInt8, M_WRITABLE)
+NO_SET(fmi3SetInt16, fmi3Int16, M_WRITABLE)
+NO_SET(fmi3SetUInt16, fmi3UInt16, M_WRITABLE)
+NO_SET(fmi3SetUInt32, fmi3UInt32, M_WRITABLE)
+NO_SET(fmi3SetInt64, fmi3Int64, M_WRITABLE)
+NO_SET(fmi3SetUInt64, fmi3UInt64, M_WRITABLE)
+NO_SET(fmi3SetString, fmi3String, M_WRITABLE)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {
     (void)valueSizes;
     {
-        NO_VARIABLES(fmi3GetBinary, READABLE)
+        NO_VARIABLES(fmi3GetBinary, M_READABLE)
     }
 }
 
@@ -537,20 +457,20 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
     (void)valueSizes;
     {
-        NO_VARIABLES(fmi3SetBinary, WRITABLE)
+        NO_VARIABLES(fmi3SetBinary, M_WRITABLE)
     }
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Clock values[]) {
     size_t nValues = nvr;
-    NO_VARIABLES(fmi3GetClock, READABLE)
+    NO_VARIABLES(fmi3GetClock, M_READABLE)
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Clock values[]) {
     size_t nValues = nvr;
-    NO_VARIABLES(fmi3SetClock, WRITABLE)
+    NO_VARIABLES(fmi3SetClock, M_WRITABLE)
 }
 
 /* ---------------------------------------------------------------- variable dependencies */
@@ -558,7 +478,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t* nDependencies) {
-    BEGIN(fmi3GetNumberOfVariableDependencies, ALIVE, ANY_TYPE)
+    BEGIN(fmi3GetNumberOfVariableDependencies, M_ALIVE, RT_ANY_TYPE)
     (void)valueReference;
     (void)nDependencies;
     return ERR(S, "fmi3GetNumberOfVariableDependencies: not provided (the dependencies are in "
@@ -571,7 +491,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        size_t elementIndicesOfIndependents[],
                                        fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies) {
-    BEGIN(fmi3GetVariableDependencies, ALIVE, ANY_TYPE)
+    BEGIN(fmi3GetVariableDependencies, M_ALIVE, RT_ANY_TYPE)
     (void)dependent, (void)elementIndicesOfDependent, (void)independents;
     (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies;
     return ERR(S, "fmi3GetVariableDependencies: not provided (the dependencies are in the "
@@ -580,89 +500,42 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* ---------------------------------------------------------------- FMU state */
 
-#define OWNED_STATE(P, F)                                                                  \
-    if (!rt_state_owned(S, (P)))                                                           \
-        return ERR(S, "%s: the FMU state %p was not created by this instance (or was freed)", \
-                   F, (const void*)(P));
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState* FMUState) {
-    void* buf;
-    BEGIN(fmi3GetFMUState, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUState, "fmi3GetFMUState")
-    buf = *FMUState;
-    if (buf) {
-        OWNED_STATE(buf, "fmi3GetFMUState")
-        if (rt_state_check(S, buf, rt_state_size(S)) != RT_OK)
-            return ERR(S, "fmi3GetFMUState: *FMUState is not a state of this FMU");
-    } else {
-        buf = rt_state_alloc(S);
-        if (!buf) return ERR(S, "fmi3GetFMUState: out of memory");
-    }
-    rt_state_write(S, buf);
-    *FMUState = buf;
-    return fmi3OK;
+    BEGIN(fmi3GetFMUState, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_get(S, "fmi3GetFMUState", "FMUState", FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    BEGIN(fmi3SetFMUState, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUState, "fmi3SetFMUState")
-    OWNED_STATE(FMUState, "fmi3SetFMUState")
-    if (rt_state_check(S, FMUState, rt_state_size(S)) != RT_OK) return fail(S);
+    BEGIN(fmi3SetFMUState, M_ALIVE, RT_ANY_TYPE)
+    if (rt_fmu_state_usable(S, "fmi3SetFMUState", "FMUState", FMUState) != RT_OK)
+        return fmi3Error;
     rt_state_read(S, FMUState);
     return fmi3OK;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState* FMUState) {
-    BEGIN(fmi3FreeFMUState, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUState, "fmi3FreeFMUState")
-    if (!*FMUState) return fmi3OK; /* the standard: a null pointer is ignored */
-    OWNED_STATE(*FMUState, "fmi3FreeFMUState")
-    rt_state_free(S, *FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    BEGIN(fmi3FreeFMUState, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_free(S, "fmi3FreeFMUState", "FMUState", FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t* size) {
-    BEGIN(fmi3SerializedFMUStateSize, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUState, "fmi3SerializedFMUStateSize")
-    NOT_NULL(size, "fmi3SerializedFMUStateSize")
-    OWNED_STATE(FMUState, "fmi3SerializedFMUStateSize")
-    *size = rt_state_size(S);
-    return fmi3OK;
+    BEGIN(fmi3SerializedFMUStateSize, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_size(S, "fmi3SerializedFMUStateSize", "FMUState", FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    BEGIN(fmi3SerializeFMUState, ALIVE, ANY_TYPE)
-    NOT_NULL(FMUState, "fmi3SerializeFMUState")
-    NOT_NULL(serializedState, "fmi3SerializeFMUState")
-    if (size < rt_state_size(S))
-        return ERR(S, "fmi3SerializeFMUState: buffer of %lu bytes is too small, need %lu",
-                   (unsigned long)size, (unsigned long)rt_state_size(S));
-    OWNED_STATE(FMUState, "fmi3SerializeFMUState")
-    if (rt_state_check(S, FMUState, rt_state_size(S)) != RT_OK) return fail(S);
-    memcpy(serializedState, FMUState, rt_state_size(S));
-    return fmi3OK;
+    BEGIN(fmi3SerializeFMUState, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_serialize(S, "fmi3SerializeFMUState", "FMUState", FMUState,
+                                          serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState* FMUState) {
-    void* buf;
-    BEGIN(fmi3DeserializeFMUState, ALIVE, ANY_TYPE)
-    NOT_NULL(serializedState, "fmi3DeserializeFMUState")
-    NOT_NULL(FMUState, "fmi3DeserializeFMUState")
-    if (rt_state_check(S, serializedState, size) != RT_OK) return fail(S);
-    buf = *FMUState;
-    if (buf) {
-        OWNED_STATE(buf, "fmi3DeserializeFMUState")
-    } else {
-        buf = rt_state_alloc(S);
-        if (!buf) return ERR(S, "fmi3DeserializeFMUState: out of memory");
-    }
-    memcpy(buf, serializedState, rt_state_size(S));
-    *FMUState = buf;
-    return fmi3OK;
+    BEGIN(fmi3DeserializeFMUState, M_ALIVE, RT_ANY_TYPE)
+    return CHECKED(rt_fmu_state_deserialize(S, "fmi3DeserializeFMUState", "FMUState",
+                                            serializedState, size, FMUState));
 }
 
 /* ---------------------------------------------------------------- partial derivatives */
@@ -675,7 +548,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
     const char* F = "fmi3GetDirectionalDerivative";
     size_t k, j, pos;
     int i;
-    BEGIN(fmi3GetDirectionalDerivative, READABLE, ANY_TYPE)
+    BEGIN(fmi3GetDirectionalDerivative, M_READABLE, RT_ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
     /* array variables count all their elements in nSeed and nSensitivity */
     if (count_values(S, F, knowns, nKnowns, nSeed, T_FLOAT64, "nSeed") != fmi3OK ||
@@ -730,7 +603,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity) {
-    BEGIN(fmi3GetAdjointDerivative, ALIVE, ANY_TYPE)
+    BEGIN(fmi3GetAdjointDerivative, M_ALIVE, RT_ANY_TYPE)
     (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed, (void)nSeed;
     (void)sensitivity, (void)nSensitivity;
     return ERR(S, "fmi3GetAdjointDerivative: not provided (providesAdjointDerivatives=\"false\")");
@@ -739,7 +612,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
 /* ---------------------------------------------------------------- configuration, clocks */
 
 #define NOT_PROVIDED(F, WHY)                                 \
-    BEGIN(F, ALIVE, ANY_TYPE)                                \
+    BEGIN(F, M_ALIVE, RT_ANY_TYPE)                                \
     return ERR(S, "%s: not provided (%s)", #F, WHY);
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
@@ -830,7 +703,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discrete
                                     fmi3Boolean* nextEventTimeDefined,
                                     fmi3Float64* nextEventTime) {
     const char* F = "fmi3UpdateDiscreteStates";
-    BEGIN(fmi3UpdateDiscreteStates, M_EVENT, ME_ONLY)
+    BEGIN(fmi3UpdateDiscreteStates, M_EVENT, RT_ME_ONLY)
     NOT_NULL(discreteStatesNeedUpdate, F)
     NOT_NULL(terminateSimulation, F)
     NOT_NULL(nominalsOfContinuousStatesChanged, F)
@@ -850,7 +723,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discrete
 /* ---------------------------------------------------------------- Model Exchange */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    BEGIN(fmi3EnterContinuousTimeMode, M_EVENT, ME_ONLY)
+    BEGIN(fmi3EnterContinuousTimeMode, M_EVENT, RT_ME_ONLY)
     return set_mode(S, M_CONT);
 }
 
@@ -858,7 +731,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean* enterEventMode,
                                        fmi3Boolean* terminateSimulation) {
-    BEGIN(fmi3CompletedIntegratorStep, M_CONT, ME_ONLY)
+    BEGIN(fmi3CompletedIntegratorStep, M_CONT, RT_ME_ONLY)
     (void)noSetFMUStatePriorToCurrentPoint;
     NOT_NULL(enterEventMode, "fmi3CompletedIntegratorStep")
     NOT_NULL(terminateSimulation, "fmi3CompletedIntegratorStep")
@@ -868,43 +741,20 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    BEGIN(fmi3SetTime, M_EVENT | M_CONT, ME_ONLY)
-    if (!isfinite(time)) return ERR(S, "fmi3SetTime: time = %g is not finite", time);
-    S->t = time; /* the plants are time-invariant: caches stay valid */
-    return fmi3OK;
+    BEGIN(fmi3SetTime, M_EVENT | M_CONT, RT_ME_ONLY)
+    return CHECKED(rt_set_time(S, "fmi3SetTime", time));
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
-    size_t k;
-    BEGIN(fmi3SetContinuousStates, M_CONT, ME_ONLY)
-    if (nx != (size_t)S->m->nx)
-        return ERR(S, "fmi3SetContinuousStates: nContinuousStates = %lu, but the model has %d "
-                   "states", (unsigned long)nx, S->m->nx);
-    if (nx == 0) return fmi3OK;
-    NOT_NULL(x, "fmi3SetContinuousStates")
-    for (k = 0; k < nx; k++)
-        if (!isfinite(x[k]))
-            return ERR(S, "fmi3SetContinuousStates: %s = %g is not finite",
-                       state_name(S->m, (int)k), x[k]);
-    memcpy(S->x, x, nx * sizeof(double));
-    rt_invalidate(S);
-    return fmi3OK;
-}
-
-static fmi3Status check_n(rt_instance* S, const char* f, const void* p, size_t n, size_t want,
-                          const char* what) {
-    if (n != want)
-        return ERR(S, "%s: %s = %lu, but the model has %lu", f, what, (unsigned long)n,
-                   (unsigned long)want);
-    if (n > 0 && !p) return ERR(S, "%s: the array argument must not be NULL", f);
-    return fmi3OK;
+    BEGIN(fmi3SetContinuousStates, M_CONT, RT_ME_ONLY)
+    return CHECKED(rt_set_states(S, "fmi3SetContinuousStates", x, nx, "nContinuousStates"));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nx) {
     int st;
-    BEGIN(fmi3GetContinuousStateDerivatives, ME_READABLE, ME_ONLY)
-    if (check_n(S, "fmi3GetContinuousStateDerivatives", derivatives, nx, (size_t)S->m->nx,
+    BEGIN(fmi3GetContinuousStateDerivatives, M_ME_READABLE, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi3GetContinuousStateDerivatives", derivatives, nx, (size_t)S->m->nx,
                 "nContinuousStates"))
         return fmi3Error;
     st = rt_derivatives(S);
@@ -915,13 +765,14 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t ni) {
-    BEGIN(fmi3GetEventIndicators, ME_READABLE, ME_ONLY)
-    return check_n(S, "fmi3GetEventIndicators", eventIndicators, ni, 0, "nEventIndicators");
+    BEGIN(fmi3GetEventIndicators, M_ME_READABLE, RT_ME_ONLY)
+    return CHECKED(rt_check_count(S, "fmi3GetEventIndicators", eventIndicators, ni, 0,
+                                  "nEventIndicators"));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
-    BEGIN(fmi3GetContinuousStates, ME_READABLE, ME_ONLY)
-    if (check_n(S, "fmi3GetContinuousStates", x, nx, (size_t)S->m->nx, "nContinuousStates"))
+    BEGIN(fmi3GetContinuousStates, M_ME_READABLE, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi3GetContinuousStates", x, nx, (size_t)S->m->nx, "nContinuousStates"))
         return fmi3Error;
     if (rt_ensure_x0(S) != RT_OK) return fail(S);
     if (nx) memcpy(x, S->x, nx * sizeof(double));
@@ -931,8 +782,8 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nx) {
     size_t k;
-    BEGIN(fmi3GetNominalsOfContinuousStates, ME_READABLE | M_INSTANTIATED, ME_ONLY)
-    if (check_n(S, "fmi3GetNominalsOfContinuousStates", nominals, nx, (size_t)S->m->nx,
+    BEGIN(fmi3GetNominalsOfContinuousStates, M_ME_READABLE | M_INSTANTIATED, RT_ME_ONLY)
+    if (rt_check_count(S, "fmi3GetNominalsOfContinuousStates", nominals, nx, (size_t)S->m->nx,
                 "nContinuousStates"))
         return fmi3Error;
     for (k = 0; k < nx; k++) nominals[k] = 1.0;
@@ -940,14 +791,14 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t* nEventIndicators) {
-    BEGIN(fmi3GetNumberOfEventIndicators, ALIVE, ME_ONLY)
+    BEGIN(fmi3GetNumberOfEventIndicators, M_ALIVE, RT_ME_ONLY)
     NOT_NULL(nEventIndicators, "fmi3GetNumberOfEventIndicators")
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nContinuousStates) {
-    BEGIN(fmi3GetNumberOfContinuousStates, ALIVE, ME_ONLY)
+    BEGIN(fmi3GetNumberOfContinuousStates, M_ALIVE, RT_ME_ONLY)
     NOT_NULL(nContinuousStates, "fmi3GetNumberOfContinuousStates")
     *nContinuousStates = (size_t)S->m->nx;
     return fmi3OK;
@@ -956,14 +807,14 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nConti
 /* ---------------------------------------------------------------- Co-Simulation */
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    BEGIN(fmi3EnterStepMode, M_EVENT, CS_ONLY) /* unreachable: eventModeUsed is refused */
+    BEGIN(fmi3EnterStepMode, M_EVENT, RT_CS_ONLY) /* unreachable: eventModeUsed is refused */
     return set_mode(S, M_STEP_COMPLETE);
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {
-    BEGIN(fmi3GetOutputDerivatives, ALIVE, CS_ONLY)
+    BEGIN(fmi3GetOutputDerivatives, M_ALIVE, RT_CS_ONLY)
     (void)vr, (void)nvr, (void)orders, (void)values, (void)nValues;
     return ERR(S, "fmi3GetOutputDerivatives: not supported (maxOutputDerivativeOrder=0)");
 }
@@ -975,7 +826,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean* earlyReturn, fmi3Float64* lastSuccessfulTime) {
     double t0 = currentCommunicationPoint, H = communicationStepSize;
     fmi3Status st = fmi3OK;
-    BEGIN(fmi3DoStep, M_STEP_COMPLETE, CS_ONLY)
+    BEGIN(fmi3DoStep, M_STEP_COMPLETE, RT_CS_ONLY)
     (void)noSetFMUStatePriorToCurrentPoint;
     NOT_NULL(eventHandlingNeeded, "fmi3DoStep")
     NOT_NULL(terminateSimulation, "fmi3DoStep")
@@ -984,11 +835,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    if (!(H > 0.0) || !isfinite(H))
-        st = ERR(S, "fmi3DoStep: communicationStepSize = %g must be positive and finite", H);
-    else if (!isfinite(t0) || fabs(t0 - S->t) > 1e-9 * (1.0 + fabs(S->t)))
-        st = ERR(S, "fmi3DoStep: currentCommunicationPoint = %.17g differs from the FMU time "
-                 "%.17g", t0, S->t);
+    if (rt_check_do_step(S, "fmi3DoStep", t0, H) != RT_OK)
+        st = fmi3Error;
     else if (rt_do_step(S, t0, H) != RT_OK) /* the core's caps and checks, as in fmi2DoStep */
         st = fail(S);
     *lastSuccessfulTime = S->t; /* on failure: the time before the call */

@@ -804,3 +804,268 @@ void rt_state_read(rt_instance* S, const void* buffer) {
     memcpy(S->p, d, (size_t)m->np * sizeof(double));
     rt_invalidate(S);
 }
+
+/* ================================================================ shared by the API layers
+ * The FMI state machine, argument checks and FMU-state bookkeeping that fmi2.c and fmi3.c
+ * would otherwise each repeat. Only bookkeeping on the instance itself: nothing here calls
+ * the functions a fused FMU renames (composite_rename.h), so a fused fmi2.c may use all of
+ * these on its composite instance (cosim/export/fused.py GENERIC_RT_SYMBOLS). */
+
+const char* rt_mode_label(const rt_instance* S, int mode) {
+    return S && S->mode_name ? S->mode_name(mode) : rt_mode_name(mode);
+}
+
+int rt_fail(rt_instance* S) {
+    if (S->mode != M_FATAL) S->mode = M_ERROR;
+    return RT_ERROR;
+}
+
+static int err(rt_instance* S, const char* fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+static int err(rt_instance* S, const char* fmt, ...) {
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    rt_log(S, RT_ERROR, LOG_ERROR, "%s", buf);
+    return rt_fail(S);
+}
+
+int rt_allowed(rt_instance* S, const char* f, int mask, int type) {
+    if (type != RT_ANY_TYPE && S->is_cs != type)
+        return err(S, "%s: this function is only for %s, but the instance is %s", f,
+                   type == RT_CS_ONLY ? "Co-Simulation" : "Model Exchange",
+                   S->is_cs ? "Co-Simulation" : "Model Exchange");
+    if (!(S->mode & mask))
+        return err(S, "%s must not be called in state %s", f, rt_mode_label(S, S->mode));
+    return RT_OK;
+}
+
+int rt_not_null(rt_instance* S, const char* f, const void* p, const char* arg) {
+    return p ? RT_OK : err(S, "%s: argument %s must not be NULL", f, arg);
+}
+
+void rt_set_mode(rt_instance* S, int mode) {
+    rt_log(S, RT_OK, LOG_EVENTS, "%s -> %s", rt_mode_label(S, S->mode), rt_mode_label(S, mode));
+    S->mode = mode;
+}
+
+void rt_init_instance(rt_instance* S, const rt_model* m, int is_cs, int logging_on) {
+    S->m = m;
+    S->is_cs = is_cs;
+    S->mode = M_INSTANTIATED;
+    S->log_mask = LOG_WARNING | LOG_DISCARD | LOG_ERROR | LOG_FATAL;
+    if (logging_on) S->log_mask = ~0u;
+}
+
+int rt_set_debug_logging(rt_instance* S, const char* f, int on, size_t n,
+                         const char* const categories[]) {
+    size_t i;
+    int j;
+    unsigned mask = 0;
+    if (n == 0) {
+        S->log_mask = on ? ~0u : 0u;
+        return RT_OK;
+    }
+    if (rt_not_null(S, f, categories, "categories") != RT_OK) return RT_ERROR;
+    for (i = 0; i < n; i++) {
+        unsigned bit = 0;
+        for (j = 0; j < RT_N_CATEGORIES && categories[i]; j++)
+            if (strcmp(categories[i], rt_category_names[j]) == 0) bit = 1u << j;
+        if (!bit)
+            return err(S, "%s: unknown log category '%s'", f,
+                       categories[i] ? categories[i] : "(null)");
+        mask |= bit;
+    }
+    if (on) S->log_mask |= mask;
+    else S->log_mask &= ~mask;
+    return RT_OK;
+}
+
+int rt_check_experiment(rt_instance* S, const char* f, double start, int stop_defined,
+                        double stop) {
+    if (!isfinite(start)) return err(S, "%s: startTime = %g is not finite", f, start);
+    if (stop_defined && !(stop >= start))
+        return err(S, "%s: stopTime = %g is before startTime = %g", f, stop, start);
+    return RT_OK;
+}
+
+void rt_enter_initialization(rt_instance* S) {
+    S->x0_pending = 1;
+    rt_invalidate(S);
+    rt_set_mode(S, M_INIT);
+}
+
+static const char* kind_name(rt_var_kind k) {
+    switch (k) {
+    case V_TIME: return "the independent variable";
+    case V_X: return "a state";
+    case V_DX: return "a state derivative";
+    case V_Y: return "an output";
+    default: return "not settable";
+    }
+}
+
+int rt_check_set(rt_instance* S, const char* f, unsigned vr, double value, unsigned shown_vr) {
+    int i;
+    rt_var_kind kind = rt_classify(S->m, vr, &i);
+    const char* name = rt_var_name(S->m, vr);
+    if (kind == V_UNKNOWN) return err(S, "%s: unknown value reference %u", f, shown_vr);
+    if (kind != V_U && kind != V_P && kind != V_STEP)
+        return err(S, "%s: %s (vr %u) is %s and cannot be set", f, name, shown_vr,
+                   kind_name(kind));
+    if (!isfinite(value))
+        return err(S, "%s: %s = %g (vr %u) is not finite", f, name, value, shown_vr);
+    if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
+        return err(S, "%s: parameter %s (vr %u) is fixed and cannot be set in %s", f, name,
+                   shown_vr, rt_mode_label(S, S->mode));
+    if (kind == V_STEP && rt_check_step(S, value) != RT_OK) return rt_fail(S);
+    return RT_OK;
+}
+
+void rt_set_value(rt_instance* S, unsigned vr, double value) {
+    int i;
+    switch (rt_classify(S->m, vr, &i)) {
+    case V_U: S->u[i] = value; break;
+    case V_P:
+        S->p[i] = value;
+        S->x0_pending = 1;
+        break;
+    case V_STEP: S->h = value; break;
+    default: break;
+    }
+}
+
+int rt_check_count(rt_instance* S, const char* f, const void* p, size_t n, size_t want,
+                   const char* what) {
+    if (n != want)
+        return err(S, "%s: %s = %lu, but the model has %lu", f, what, (unsigned long)n,
+                   (unsigned long)want);
+    if (n > 0 && !p) return err(S, "%s: the array argument must not be NULL", f);
+    return RT_OK;
+}
+
+/* The name of continuous state k (the core's order), for messages. */
+static const char* state_name(const rt_model* m, int k) {
+    unsigned vr, n = rt_n_vr(m);
+    int i;
+    for (vr = 0; vr < n; vr++)
+        if (rt_classify(m, vr, &i) == V_X && i == k) return rt_var_name(m, vr);
+    return "?";
+}
+
+int rt_set_states(rt_instance* S, const char* f, const double* x, size_t nx, const char* what) {
+    size_t k;
+    if (nx != (size_t)S->m->nx)
+        return err(S, "%s: %s = %lu, but the model has %d states", f, what, (unsigned long)nx,
+                   S->m->nx);
+    if (nx == 0) return RT_OK;
+    if (rt_not_null(S, f, x, "x") != RT_OK) return RT_ERROR;
+    for (k = 0; k < nx; k++)
+        if (!isfinite(x[k]))
+            return err(S, "%s: %s = %g is not finite", f, state_name(S->m, (int)k), x[k]);
+    memcpy(S->x, x, nx * sizeof(double));
+    rt_invalidate(S);
+    return RT_OK;
+}
+
+int rt_set_time(rt_instance* S, const char* f, double t) {
+    if (!isfinite(t)) return err(S, "%s: time = %g is not finite", f, t);
+    S->t = t; /* the plants are time-invariant: caches stay valid */
+    return RT_OK;
+}
+
+int rt_check_do_step(rt_instance* S, const char* f, double t0, double H) {
+    if (!(H > 0.0) || !isfinite(H))
+        return err(S, "%s: communicationStepSize = %g must be positive and finite", f, H);
+    if (!isfinite(t0) || fabs(t0 - S->t) > 1e-9 * (1.0 + fabs(S->t)))
+        return err(S, "%s: currentCommunicationPoint = %.17g differs from the FMU time %.17g", f,
+                   t0, S->t);
+    return RT_OK;
+}
+
+/* ---------------------------------------------------------------- FMU-state calls */
+
+static int owned(rt_instance* S, const char* f, const void* state) {
+    if (rt_state_owned(S, state)) return RT_OK;
+    return err(S, "%s: the FMU state %p was not created by this instance (or was freed)", f,
+               state);
+}
+
+int rt_fmu_state_get(rt_instance* S, const char* f, const char* arg, void** state) {
+    void* buf;
+    if (rt_not_null(S, f, state, arg) != RT_OK) return RT_ERROR;
+    buf = *state;
+    if (buf) {
+        if (owned(S, f, buf) != RT_OK) return RT_ERROR;
+        if (rt_state_check(S, buf, rt_state_size(S)) != RT_OK)
+            return err(S, "%s: *%s is not a state of this FMU", f, arg);
+    } else {
+        buf = rt_state_alloc(S);
+        if (!buf) return err(S, "%s: out of memory", f);
+    }
+    rt_state_write(S, buf);
+    *state = buf;
+    return RT_OK;
+}
+
+int rt_fmu_state_usable(rt_instance* S, const char* f, const char* arg, const void* state) {
+    if (rt_not_null(S, f, state, arg) != RT_OK || owned(S, f, state) != RT_OK) return RT_ERROR;
+    return rt_state_check(S, state, rt_state_size(S)) == RT_OK ? RT_OK : rt_fail(S);
+}
+
+int rt_fmu_state_free(rt_instance* S, const char* f, const char* arg, void** state) {
+    if (rt_not_null(S, f, state, arg) != RT_OK) return RT_ERROR;
+    if (!*state) return RT_OK; /* the standard: a null pointer is ignored */
+    if (owned(S, f, *state) != RT_OK) return RT_ERROR;
+    rt_state_free(S, *state);
+    *state = NULL;
+    return RT_OK;
+}
+
+int rt_fmu_state_size(rt_instance* S, const char* f, const char* arg, const void* state,
+                      size_t* size) {
+    if (rt_not_null(S, f, state, arg) != RT_OK || rt_not_null(S, f, size, "size") != RT_OK ||
+        owned(S, f, state) != RT_OK)
+        return RT_ERROR;
+    *size = rt_state_size(S);
+    return RT_OK;
+}
+
+int rt_fmu_state_serialize(rt_instance* S, const char* f, const char* arg, const void* state,
+                           void* buffer, size_t size) {
+    if (rt_not_null(S, f, state, arg) != RT_OK ||
+        rt_not_null(S, f, buffer, "serializedState") != RT_OK)
+        return RT_ERROR;
+    if (size < rt_state_size(S))
+        return err(S, "%s: buffer of %lu bytes is too small, need %lu", f, (unsigned long)size,
+                   (unsigned long)rt_state_size(S));
+    if (owned(S, f, state) != RT_OK) return RT_ERROR;
+    if (rt_state_check(S, state, rt_state_size(S)) != RT_OK) return rt_fail(S);
+    memcpy(buffer, state, rt_state_size(S));
+    return RT_OK;
+}
+
+int rt_fmu_state_deserialize(rt_instance* S, const char* f, const char* arg, const void* buffer,
+                             size_t size, void** state) {
+    void* buf;
+    if (rt_not_null(S, f, buffer, "serializedState") != RT_OK ||
+        rt_not_null(S, f, state, arg) != RT_OK)
+        return RT_ERROR;
+    if (rt_state_check(S, buffer, size) != RT_OK) return rt_fail(S);
+    buf = *state;
+    if (buf) {
+        if (owned(S, f, buf) != RT_OK) return RT_ERROR;
+    } else {
+        buf = rt_state_alloc(S);
+        if (!buf) return err(S, "%s: out of memory", f);
+    }
+    memcpy(buf, buffer, rt_state_size(S));
+    *state = buf;
+    return RT_OK;
+}

@@ -1,13 +1,20 @@
 /* FMI-version-neutral core of the runtime: instance data, evaluation of the generated
- * functions, the CS integrator, FMU-state (de)serialization.  fmi2.c adds the FMI 2.0 API
- * (state machine, argument checks, callbacks) on top; an FMI 3 layer would do the same. */
+ * functions, the CS integrator, FMU-state (de)serialization, and what both API layers share
+ * (the state machine's checks and transitions, argument checks, FMU-state bookkeeping; see the
+ * last section). fmi2.c and fmi3.c map the FMI 2.0 / 3.0 API onto it: their own types,
+ * callbacks, status codes (each maps RT_* with its status_of), names of the step mode, and the
+ * calls a fused FMU renames (composite_rename.h).
+ *
+ * Status codes, modes and log categories are the core's own. The status values coincide with
+ * fmi2Status and fmi3Status, and the category names with those both model descriptions declare
+ * (the standard's recommended names, the same in 2.0 and 3.0), but no layer relies on a cast. */
 #ifndef SIP_RUNTIME_H
 #define SIP_RUNTIME_H
 
 #include <stddef.h>
 #include "model.h"
 
-/* Status codes, numerically equal to fmi2Status. */
+/* Status codes of the core (each layer maps them to its FMI status). */
 enum { RT_OK = 0, RT_WARNING = 1, RT_DISCARD = 2, RT_ERROR = 3, RT_FATAL = 4 };
 
 /* Modes of the FMI state machine, as bits so that each API function has a mask. */
@@ -21,6 +28,15 @@ enum {
     M_ERROR = 1 << 6,
     M_FATAL = 1 << 7
 };
+
+/* Masks of the modes in which the API functions may be called (the same in FMI 2 and 3). */
+#define M_ALIVE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
+#define M_READABLE (M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE | M_TERMINATED | M_ERROR)
+#define M_WRITABLE (M_INSTANTIATED | M_INIT | M_EVENT | M_CONT | M_STEP_COMPLETE)
+#define M_ME_READABLE (M_INIT | M_EVENT | M_CONT | M_TERMINATED | M_ERROR)
+
+/* Interface types a function is for (rt_allowed). */
+enum { RT_ANY_TYPE = -1, RT_ME_ONLY = 0, RT_CS_ONLY = 1 };
 
 /* Log categories (bits), declared in modelDescription.xml in this order. */
 enum {
@@ -57,6 +73,8 @@ struct rt_instance {
     int is_cs;
     int mode;
     unsigned log_mask;
+    /* the layer's names of the modes in messages (NULL: rt_mode_name) */
+    const char* (*mode_name)(int mode);
 
     /* the FMU state proper (what GetFMUstate saves) */
     double t;
@@ -133,5 +151,43 @@ void rt_state_write(const rt_instance* S, void* buffer);
  * buffer may be unaligned. Logs what is wrong. */
 int rt_state_check(rt_instance* S, const void* buffer, size_t size);
 void rt_state_read(rt_instance* S, const void* buffer);
+
+/* ---------------------------------------------------------------- shared by the API layers
+ * f is the calling API function's name, for messages. Functions returning int give RT_OK, or
+ * log why (naming f, the argument or variable and the value), move the instance to the error
+ * state and give RT_ERROR. None of them calls what a fused FMU renames (composite_rename.h). */
+const char* rt_mode_label(const rt_instance* S, int mode); /* S->mode_name or rt_mode_name */
+int rt_fail(rt_instance* S);                              /* error state; RT_ERROR */
+int rt_allowed(rt_instance* S, const char* f, int mask, int type); /* mode mask, RT_*_ONLY */
+int rt_not_null(rt_instance* S, const char* f, const void* p, const char* arg);
+void rt_set_mode(rt_instance* S, int mode); /* logs the transition (logEvents) */
+/* fresh instance: model, interface type, mode instantiated, default log mask */
+void rt_init_instance(rt_instance* S, const rt_model* m, int is_cs, int logging_on);
+int rt_set_debug_logging(rt_instance* S, const char* f, int on, size_t n,
+                         const char* const categories[]);
+int rt_check_experiment(rt_instance* S, const char* f, double start, int stop_defined,
+                        double stop);
+void rt_enter_initialization(rt_instance* S); /* x0 from p pending, caches invalid, M_INIT */
+/* A value for variable vr (shown_vr in messages: the caller's value reference): settable in
+ * this mode, finite, in range; rt_set_value stores it (call it only after every check passed,
+ * so that a rejected call changes nothing). */
+int rt_check_set(rt_instance* S, const char* f, unsigned vr, double value, unsigned shown_vr);
+void rt_set_value(rt_instance* S, unsigned vr, double value);
+int rt_check_count(rt_instance* S, const char* f, const void* p, size_t n, size_t want,
+                   const char* what);
+int rt_set_states(rt_instance* S, const char* f, const double* x, size_t nx, const char* what);
+int rt_set_time(rt_instance* S, const char* f, double t);
+int rt_check_do_step(rt_instance* S, const char* f, double t0, double H); /* then rt_do_step */
+/* FMU states; arg is the layer's name of the state argument (FMUstate, FMUState). Setting a
+ * state is rt_fmu_state_usable, then rt_state_read. */
+int rt_fmu_state_get(rt_instance* S, const char* f, const char* arg, void** state);
+int rt_fmu_state_usable(rt_instance* S, const char* f, const char* arg, const void* state);
+int rt_fmu_state_free(rt_instance* S, const char* f, const char* arg, void** state);
+int rt_fmu_state_size(rt_instance* S, const char* f, const char* arg, const void* state,
+                      size_t* size);
+int rt_fmu_state_serialize(rt_instance* S, const char* f, const char* arg, const void* state,
+                           void* buffer, size_t size);
+int rt_fmu_state_deserialize(rt_instance* S, const char* f, const char* arg, const void* buffer,
+                             size_t size, void** state);
 
 #endif
