@@ -23,8 +23,19 @@ static void* cb_alloc(rt_instance* S, size_t nobj, size_t size) {
 
 static void cb_free(rt_instance* S, void* p) { ((Fmi2Instance*)S)->cb.freeMemory(p); }
 
+/* A core status (RT_*) as the FMI 2 status. */
+static fmi2Status fmi2_status(int status) {
+    switch (status) {
+    case RT_OK: return fmi2OK;
+    case RT_WARNING: return fmi2Warning;
+    case RT_DISCARD: return fmi2Discard;
+    case RT_ERROR: return fmi2Error;
+    default: return fmi2Fatal;
+    }
+}
+
 /* The logger is printf-like: escape '%' so that the message is printed verbatim. */
-static void call_logger(const fmi2CallbackFunctions* cb, const char* name, int status,
+static void call_logger(const fmi2CallbackFunctions* cb, const char* name, fmi2Status status,
                         const char* category, const char* message) {
     char buf[2048];
     size_t k = 0;
@@ -34,11 +45,11 @@ static void call_logger(const fmi2CallbackFunctions* cb, const char* name, int s
         buf[k++] = *message;
     }
     buf[k] = 0;
-    cb->logger(cb->componentEnvironment, name ? name : "?", (fmi2Status)status, category, buf);
+    cb->logger(cb->componentEnvironment, name ? name : "?", status, category, buf);
 }
 
 static void cb_log(rt_instance* S, int status, const char* category, const char* message) {
-    call_logger(&((Fmi2Instance*)S)->cb, S->name, status, category, message);
+    call_logger(&((Fmi2Instance*)S)->cb, S->name, fmi2_status(status), category, message);
 }
 
 /* ---------------------------------------------------------------- helpers */

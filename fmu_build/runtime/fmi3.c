@@ -37,15 +37,26 @@ static void std_free(rt_instance* S, void* p) {
     free(p);
 }
 
+/* A core status (RT_*) as the FMI 3 status. */
+static fmi3Status fmi3_status(int status) {
+    switch (status) {
+    case RT_OK: return fmi3OK;
+    case RT_WARNING: return fmi3Warning;
+    case RT_DISCARD: return fmi3Discard;
+    case RT_ERROR: return fmi3Error;
+    default: return fmi3Fatal;
+    }
+}
+
 /* FMI 3's logMessage is not printf-like: the message is passed verbatim. */
-static void call_logger(fmi3LogMessageCallback cb, fmi3InstanceEnvironment env, int status,
+static void call_logger(fmi3LogMessageCallback cb, fmi3InstanceEnvironment env, fmi3Status status,
                         const char* category, const char* message) {
-    if (cb) cb(env, (fmi3Status)status, category, message);
+    if (cb) cb(env, status, category, message);
 }
 
 static void cb_log(rt_instance* S, int status, const char* category, const char* message) {
     Fmi3Instance* I = (Fmi3Instance*)S;
-    call_logger(I->logMessage, I->env, status, category, message);
+    call_logger(I->logMessage, I->env, fmi3_status(status), category, message);
 }
 
 /* ---------------------------------------------------------------- helpers */
