@@ -49,6 +49,7 @@ typedef int (*xfer3_fn)(void*, const unsigned int*, size_t, void*, size_t);
 typedef int (*step3_fn)(void*, double, double, bool, bool*, bool*, bool*, double*);
 
 #define OP_FMI3 8 /* flag: an FMI 3.0 call (xfer3_fn / step3_fn) */
+#define COSIM_TERMINATE 6 /* fmi3DoStep set terminateSimulation: the run stops (not an FMI status) */
 
 enum {
     OP_DIRECT = 0,        /* fn(comp, vr, n, buf): buf is the bus slice itself */
@@ -227,6 +228,7 @@ COSIM_EXPORT int cosim_run(cosim_plan* p, int64_t k_begin, int64_t k_end) {
                 bool event = false, terminate = false, early = false;
                 double last = t;
                 st = ((step3_fn)o->fn)(o->comp, t, p->h, true, &event, &terminate, &early, &last);
+                if (st <= 1 && terminate) st = COSIM_TERMINATE;
             } else {
                 st = ((step_fn)o->fn)(o->comp, t, p->h, 1);
             }

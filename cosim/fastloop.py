@@ -39,6 +39,7 @@ log = logging.getLogger("cosim.fastloop")
 
 OP_DIRECT, OP_SET_GATHER, OP_GET_SCATTER, OP_SET_GATHER_I, OP_GET_SCATTER_I = range(5)
 OP_FMI3 = 8  # flag: an FMI 3.0 call (nValues in Op.spare; doStep with its out-arguments)
+TERMINATE = 6  # COSIM_TERMINATE: fmi3DoStep asked to terminate the simulation
 
 
 class Op(ctypes.Structure):

@@ -61,6 +61,7 @@ _GET3 = [c_void_p, c_void_p, c_size_t, c_void_p, c_size_t]
 _STEP3 = [c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p]
 _FMI3_NAMES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _BUF_DTYPE = {"Real": np.float64, "Integer": np.int32}
+TERMINATE = 6  # cosim.fastloop.TERMINATE: an fmi3DoStep that set terminateSimulation
 _TYPES = ("Real", "Integer", "Boolean")  # Enumeration is exchanged as Integer
 
 
@@ -308,6 +309,14 @@ class _Instance3(_Instance):
     def call_name(self, kind: str, vtype: str) -> str:
         return f"fmi3{kind.capitalize()}{_FMI3_NAMES[vtype]}"
 
+    def check(self, status: int, call: str, t: float) -> None:
+        if status == TERMINATE or (status <= 1 and call.startswith("fmi3DoStep")
+                                   and self._flags[1]):
+            self.state = "error"
+            raise self.fail(call, t, None, "the FMU set terminateSimulation: it cannot "
+                            "continue the simulation")
+        super().check(status, call, t)
+
     def instantiate(self, t: float) -> None:
         try:
             self.fmu.instantiate(loggingOn=False, logMessage=self._log_fn)
@@ -494,7 +503,11 @@ def _codegen(name: str, calls, bus: np.ndarray, steps=None):
         ns.update({f"s{j}": fn, f"si{j}": inst})
         out_args = "".join(f", {a}" for a in inst.step_args)  # FMI 3: fmi3DoStep's out-arguments
         lines.append(f"    st = s{j}({int(comp)}, t, h, 1{out_args})")
-        lines.append(f"    if st: si{j}.check(st, si{j}.step_label % h, t)")
+        if inst.step_args:  # terminateSimulation
+            ns[f"sf{j}"] = inst._flags
+            lines.append(f"    if st or sf{j}[1]: si{j}.check(st, si{j}.step_label % h, t)")
+        else:
+            lines.append(f"    if st: si{j}.check(st, si{j}.step_label % h, t)")
     lines.append("    return None")
     exec(compile("\n".join(lines), f"<cosim.master {name}>", "exec"), ns)  # noqa: S102
     return ns[name]

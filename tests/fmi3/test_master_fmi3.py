@@ -6,6 +6,7 @@ FMUs the master cannot run are scenario errors naming the file."""
 from __future__ import annotations
 
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -138,3 +139,58 @@ def test_cosim_run_fmi3_option(dirs, tmp_path, capsys):
     assert run_command(args) == 2
     assert "--fmi 3 runs on build/fmus3" in capsys.readouterr().err
     assert _parser().parse_args(["run"]).fmi_version is None
+
+
+def test_terminate_simulation_from_fmi3_do_step_stops_the_run_with_a_clear_error():
+    """fmi3DoStep returning fmi3OK with terminateSimulation = true: the C kernel stops at that
+    step (its own code 6, not an FMI status) and the instance reports it as an FmuError."""
+    import ctypes
+    from collections import deque
+    from ctypes import POINTER, c_bool, c_double, c_int, c_void_p
+
+    from cosim import fastloop
+    from cosim.master import FmuError, _Instance3
+
+    lib = fastloop.load()
+    if lib is None:
+        pytest.skip(fastloop.unavailable_reason())
+    STEP3 = ctypes.CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_bool, POINTER(c_bool),
+                             POINTER(c_bool), POINTER(c_bool), POINTER(c_double))
+    calls = []
+
+    def do_step(comp, t, h, no_set, event, terminate, early, last):
+        calls.append(t)
+        terminate[0] = len(calls) == 3
+        last[0] = t + h
+        return 0
+
+    fn = STEP3(do_step)
+    bus, rec_idx = np.zeros(1), np.zeros(0, dtype=np.intp)
+    times, rec = np.zeros(11), np.zeros((11, 0))
+    kern = fastloop.Kernel(lib, [], [], [], [(fn, 1, 3)], bus, rec_idx, times, rec, 0.0, 0.1, 1,
+                           10, jacobi=False)
+    assert kern.run(0, 10) == fastloop.TERMINATE
+    assert kern.plan.err_list == 3 and kern.plan.k == 2 and calls == [0.0, 0.1, 0.2]
+
+    inst = object.__new__(_Instance3)  # the reporting only: no FMU loaded
+    inst.name, inst.path, inst.messages = "ctrl", Path("Ctrl.fmu"), deque()
+    inst._flags = (c_bool * 3)()
+    with pytest.raises(FmuError, match="fmi3DoStep.h = 0.1. at t = 0.2 s failed: the FMU set "
+                                       "terminateSimulation"):
+        inst.check(fastloop.TERMINATE, "fmi3DoStep(h = 0.1)", 0.2)
+    inst._flags[1] = True  # the Python loop: status fmi3OK, flag set
+    with pytest.raises(FmuError, match="terminateSimulation"):
+        inst.check(0, "fmi3DoStep(h = 0.1)", 0.2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["thesis-swingup", "thesis-open-loop", "thesis-experiment-gains",
+                                  "thesis-experiment-friction", "thesis-calibration-offsets"])
+def test_shipped_scenarios_on_fmi3_equal_fmi2_full_length(fmu2, fmu3, name):
+    from fmu_build.build import FMU_NAMES
+
+    for n in FMU_NAMES:
+        fmu2(n)
+        fmu3(n)
+    s = load_scenario(name)
+    _same(_run(s, ROOT / "build" / "fmus3"), _run(s, ROOT / "build" / "fmus"))
