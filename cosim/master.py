@@ -143,11 +143,7 @@ class _Instance:
         self.all_log: list[tuple[int, str, str]] = []
 
         def logger(_env, _inst, status, category, message):
-            m = (status, (category or b"").decode("utf-8", "replace"),
-                 (message or b"").decode("utf-8", "replace"))
-            self.messages.append(m)
-            if len(self.all_log) < 1000:
-                self.all_log.append(m)
+            self._record(status, category, message)
 
         # the FMU may log from any call; keep the ctypes objects alive as attributes
         self._logger = fmi2CallbackLoggerTYPE(logger)
@@ -169,6 +165,13 @@ class _Instance:
         self.do_step = self._fn(dll, "fmi2DoStep", _STEP)
         self.comp = None
         self.state = "loaded"
+
+    def _record(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        m = (status, (category or b"").decode("utf-8", "replace"),
+             (message or b"").decode("utf-8", "replace"))
+        self.messages.append(m)
+        if len(self.all_log) < 1000:
+            self.all_log.append(m)
 
     @staticmethod
     def _fn(dll, name, argtypes):
@@ -198,15 +201,15 @@ class _Instance:
         """fmi2Reset: back to the state after fmi2Instantiate, for the next run (InstancePool)."""
         self.messages.clear()
         self.all_log.clear()
-        st = int(self.fmu.dll.fmi2Reset(c_void_p(self.comp)))
-        self.check(st, "fmi2Reset", t)
+        st = int(getattr(self.fmu.dll, f"{self.prefix}Reset")(c_void_p(self.comp)))
+        self.check(st, f"{self.prefix}Reset", t)
         self.state = "instantiated"
 
     def free_instance(self) -> None:
         """fmi2FreeInstance, keeping the library loaded (the next run instantiates afresh)."""
         if self.comp is not None:
             try:
-                self.fmu.dll.fmi2FreeInstance(c_void_p(self.comp))
+                getattr(self.fmu.dll, f"{self.prefix}FreeInstance")(c_void_p(self.comp))
             except Exception:  # noqa: BLE001 - freeing must not hide the real error
                 pass
             self.comp = None
@@ -220,6 +223,7 @@ class _Instance:
 
     # the lifecycle as the master drives it (FMI 2 here; _Instance3 for FMI 3)
     fmi = 2
+    prefix = "fmi2"  # of the function names
     step_label = "fmi2DoStep(h = %g)"
     step_args: tuple[int, ...] = ()  # FMI 3: addresses of fmi3DoStep's out-arguments
 
@@ -257,8 +261,8 @@ class _Instance:
         if self.comp is not None:
             try:
                 if self.state == "running":
-                    self.fmu.dll.fmi2Terminate(c_void_p(self.comp))
-                self.fmu.dll.fmi2FreeInstance(c_void_p(self.comp))
+                    getattr(self.fmu.dll, f"{self.prefix}Terminate")(c_void_p(self.comp))
+                getattr(self.fmu.dll, f"{self.prefix}FreeInstance")(c_void_p(self.comp))
             except Exception:  # noqa: BLE001 - freeing must not hide the real error
                 pass
             self.comp = None
@@ -275,6 +279,7 @@ class _Instance3(_Instance):
     (a scenario parameter) sends the whole array with the others unchanged."""
 
     fmi = 3
+    prefix = "fmi3"
     step_label = "fmi3DoStep(h = %g)"
 
     def __init__(self, name: str, path: Path, md, unzip_dir: str):  # noqa: super() not called:
@@ -285,11 +290,7 @@ class _Instance3(_Instance):
         self.all_log: list[tuple[int, str, str]] = []
 
         def logger(_env, status, category, message):
-            m = (status, (category or b"").decode("utf-8", "replace"),
-                 (message or b"").decode("utf-8", "replace"))
-            self.messages.append(m)
-            if len(self.all_log) < 1000:
-                self.all_log.append(m)
+            self._record(status, category, message)
 
         self._log_fn = logger
         self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip_dir,
@@ -327,24 +328,9 @@ class _Instance3(_Instance):
         self.state = "instantiated"
 
     def reset(self, t: float) -> None:
-        """fmi3Reset: back to the state after instantiation, for the next run (InstancePool)."""
-        self.messages.clear()
-        self.all_log.clear()
+        """fmi3Reset (see _Instance.reset); the held values are the start values again."""
         self.held.clear()
-        st = int(self.fmu.dll.fmi3Reset(c_void_p(self.comp)))
-        self.check(st, "fmi3Reset", t)
-        self.state = "instantiated"
-
-    def free_instance(self) -> None:
-        if self.comp is not None:
-            try:
-                self.fmu.dll.fmi3FreeInstance(c_void_p(self.comp))
-            except Exception:  # noqa: BLE001 - freeing must not hide the real error
-                pass
-            self.comp = None
-        self.messages.clear()
-        self.all_log.clear()
-        self.state = "loaded"
+        super().reset(t)
 
     def enter_initialization(self, t0: float, stop: float) -> None:
         f = self.fmu.dll.fmi3EnterInitializationMode
@@ -382,20 +368,6 @@ class _Instance3(_Instance):
         vr = (c_uint * 1)(var.valueReference)
         st = self.set[vt](self.comp, ctypes.addressof(vr), 1, arr.ctypes.data, arr.size)
         self.check(st, f"{self.call_name('set', vt)}({var.name} = {value!r})", t)
-
-    def free(self) -> None:
-        if self.comp is not None:
-            try:
-                if self.state == "running":
-                    self.fmu.dll.fmi3Terminate(c_void_p(self.comp))
-                self.fmu.dll.fmi3FreeInstance(c_void_p(self.comp))
-            except Exception:  # noqa: BLE001 - freeing must not hide the real error
-                pass
-            self.comp = None
-        try:
-            self.fmu.freeLibrary()
-        except Exception:  # noqa: BLE001
-            pass
 
 
 def _make_instance(name: str, path: Path, md, unzip_dir: str) -> _Instance:
