@@ -225,6 +225,34 @@ def test_fmpy_simulate_fmu_runs_the_fmi3_fmu_with_array_inputs(fmu3, fmu2):
     assert np.ptp(r3["qd_meas"]) > 0.1
 
 
+@pytest.mark.parametrize("fmi_type", ["ModelExchange", "CoSimulation"])
+def test_fmpy_simulate_fmu_runs_the_fmi3_plant_with_array_states_and_inputs(fmu3, fmu2, fmi_type):
+    """fmpy's own simulate_fmu (Model Exchange: its Euler solver over the array states q, qd
+    and der(q), der(qd)) with the array input tau; F_ext stays at its start value (fmpy's Input
+    cannot feed arrays of different lengths at once)."""
+    p3, p2 = fmu3("SphericalPendulumRobot"), fmu2("SphericalPendulumRobot")
+    t = np.arange(0.0, STOP + STEP / 2, STEP)
+    wave = np.array([0.5 * np.sin(2 * np.pi * (k + 1) * 3 * t) for k in range(7)]).T
+    sig3 = np.zeros(len(t), dtype=[("time", float), ("tau", float, (7,))])
+    sig2 = np.zeros(len(t), dtype=[("time", float)] + [(f"tau[{k}]", float) for k in range(1, 8)])
+    sig3["time"] = sig2["time"] = t
+    sig3["tau"] = wave
+    for k in range(7):
+        sig2[f"tau[{k + 1}]"] = wave[:, k]
+    kw = dict(fmi_type=fmi_type, stop_time=STOP, output_interval=STEP)
+    if fmi_type == "ModelExchange":
+        kw.update(solver="Euler", step_size=STEP)
+    r3 = simulate_fmu(_unzipped(p3), input=sig3, output=["q", "qd", "r"], **kw)
+    r2 = simulate_fmu(_unzipped(p2), input=sig2, output=[f"{b}[{k}]" for b, n in
+                                                         (("q", 9), ("qd", 9), ("r", 3))
+                                                         for k in range(1, n + 1)], **kw)
+    assert r3["q"].shape == (len(t), 9)
+    for b, n in (("q", 9), ("qd", 9), ("r", 3)):
+        for k in range(n):
+            np.testing.assert_allclose(r3[b][:, k], r2[f"{b}[{k + 1}]"], rtol=1e-12, atol=1e-12)
+    assert np.ptp(r3["qd"]) > 1e-3
+
+
 # ------------------------------------------------------------------ results equal FMI 2
 
 
