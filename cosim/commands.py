@@ -391,6 +391,11 @@ def export(args) -> int:
         return rc
     try:
         resolved = resolve(load_scenario(args.scenario), fmu_dir=fmu_dir)
+        fmi3 = [f"{n} ({resolved.fmu_paths[n]})" for n, m in resolved.models.items()
+                if m.md.fmiVersion != "2.0"]
+        if fmi3:  # the fused FMU and the SSP's connectors are FMI 2.0 (scalar variables)
+            raise ExportError("the export is built from FMI 2.0 FMUs; FMI 3.0: "
+                              f"{', '.join(fmi3)} (export from the FMI 2.0 builds, build/fmus)")
         if args.fmu:
             out = build_fused(resolved, Path(args.fmu), only=names(args.only))
         else:

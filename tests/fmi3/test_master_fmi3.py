@@ -194,3 +194,19 @@ def test_shipped_scenarios_on_fmi3_equal_fmi2_full_length(fmu2, fmu3, name):
         fmu3(n)
     s = load_scenario(name)
     _same(_run(s, ROOT / "build" / "fmus3"), _run(s, ROOT / "build" / "fmus"))
+
+
+def test_export_refuses_fmi3_fmus_with_a_clear_error(dirs, tmp_path, capsys):
+    """The fused FMU and the SSP package are FMI 2.0: exporting from build/fmus3 is refused
+    before anything is written."""
+    from cosim.cli import _parser
+    from cosim.commands import export
+
+    d2, d3 = dirs
+    out = tmp_path / "loop.ssp"
+    args = _parser().parse_args(["export", "thesis-stabilization", "--ssp", str(out),
+                                 "--fmu-dir", str(d3), "--quiet"])
+    assert export(args) == 2
+    err = capsys.readouterr().err
+    assert "the export is built from FMI 2.0 FMUs; FMI 3.0: plant (" in err
+    assert "SphericalPendulumRobot.fmu" in err and not out.exists()
