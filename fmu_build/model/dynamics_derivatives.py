@@ -53,27 +53,6 @@ def _ldl_solve(L: list, Dg: list, B: ca.SX) -> ca.SX:
     return ca.horzcat(*cols)
 
 
-class _WorldJoint(dyn.Joint):
-    """A joint whose body is given by its world-frame centre of mass and inertia."""
-
-    def __init__(self, kind, axis, point, c, I_world, m):
-        super().__init__(kind, axis, point, None, None, m)
-        self._c, self._I = c, I_world
-
-    def com_world(self) -> ca.SX:
-        return self._c
-
-    def inertia_world(self) -> ca.SX:
-        return self._I
-
-
-def _sym_inertia(name: str) -> tuple[ca.SX, ca.SX]:
-    """A symmetric 3x3 symbol matrix and its 6 free entries (xx yy zz xy xz yz)."""
-    e = ca.SX.sym(name, 6)
-    M = ca.vertcat(ca.horzcat(e[0], e[3], e[4]), ca.horzcat(e[3], e[1], e[5]), ca.horzcat(e[4], e[5], e[2]))
-    return M, e
-
-
 def _sym6(M) -> ca.SX:
     return ca.vertcat(M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2])
 
@@ -82,41 +61,150 @@ def _cross_matrix(w) -> ca.SX:
     return ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
 
 
-def _symbolic_joints(joints: list[dyn.Joint]) -> tuple[list[dyn.Joint], ca.SX, ca.SX, list]:
-    """Copies of the joints whose axis, point, world centre of mass and world inertia are fresh
-    symbols; returns the copies, the stacked symbols, the stacked actual expressions (same
-    order) and the actual (axis, point, c, I_world) per joint."""
-    out, syms, vals, actual = [], [], [], []
+# ------------------------------------------------------------------ spatial algebra (world frame)
+# Motion vectors m = (w, v): angular velocity and the velocity of the body point at the world
+# origin; force vectors f = (n, f): moment about the origin and force; m . f = w.n + v.f.
+# Joint k's unit motion S_k = (z_k, p_k x z_k) (revolute). Featherstone's notation.
+
+
+def _mx(a, b):
+    """Motion cross product a x b."""
+    return (ca.cross(a[0], b[0]), ca.cross(a[0], b[1]) + ca.cross(a[1], b[0]))
+
+
+def _fx(a, f):
+    """Force cross product a x* f."""
+    return (ca.cross(a[0], f[0]) + ca.cross(a[1], f[1]), ca.cross(a[0], f[1]))
+
+
+def _add(*vs):
+    return (sum((v[0] for v in vs[1:]), vs[0][0]), sum((v[1] for v in vs[1:]), vs[0][1]))
+
+
+def _scale(s, a):
+    return (s * a[0], s * a[1])
+
+
+def _dot(a, b):
+    return ca.dot(a[0], b[0]) + ca.dot(a[1], b[1])
+
+
+def _sym_mul(I6, w):
+    """I w for a symmetric 3x3 given by its entries (xx yy zz xy xz yz)."""
+    return ca.vertcat(I6[0] * w[0] + I6[3] * w[1] + I6[4] * w[2],
+                      I6[3] * w[0] + I6[1] * w[1] + I6[5] * w[2],
+                      I6[4] * w[0] + I6[5] * w[1] + I6[2] * w[2])
+
+
+def _inertia_apply(I, m):
+    """A spatial inertia (I_O, h, M) about the origin (rotational inertia about the origin,
+    first moment M c, mass) applied to a motion: (I_O w + h x v, M v + w x h)."""
+    I_O, h, M = I
+    return (_sym_mul(I_O, m[0]) + ca.cross(h, m[1]), M * m[1] + ca.cross(m[0], h))
+
+
+def _inertia_rate(I, vel):
+    """d/dt of the spatial inertia (I_O, h, M) of a body moving with the spatial velocity
+    vel = (w, v) (= vel x* I - I vel x): (dI_O, dh, 0) with dh = M v + w x h and
+    dI_O = [w]x I_O - I_O [w]x + 2 (h.v) 1 - v h^T - h v^T."""
+    I_O, h, M = I
+    w, v = vel
+    A = ca.vertcat(ca.horzcat(I_O[0], I_O[3], I_O[4]), ca.horzcat(I_O[3], I_O[1], I_O[5]),
+                   ca.horzcat(I_O[4], I_O[5], I_O[2]))
+    C = _cross_matrix(w) @ A
+    R = C + C.T  # [w]x A - A [w]x, as A [w]x = -([w]x A)^T for a symmetric A
+    hv = ca.dot(h, v)
+    dI = ca.vertcat(R[0, 0] + 2 * hv - 2 * v[0] * h[0], R[1, 1] + 2 * hv - 2 * v[1] * h[1],
+                    R[2, 2] + 2 * hv - 2 * v[2] * h[2], R[0, 1] - v[0] * h[1] - h[0] * v[1],
+                    R[0, 2] - v[0] * h[2] - h[0] * v[2], R[1, 2] - v[1] * h[2] - h[1] * v[2])
+    return (dI, M * v + ca.cross(w, h), 0)
+
+
+def _inertia_add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def rnea_derivatives(joints: list[dyn.Joint], qd, qdd, g, F3, pe) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Closed-form partial derivatives of the inverse dynamics ``ID = D qdd + C qd + g - J_e^T F``
+    (the RNEA of :func:`dynamics.rnea`, revolute joints in a serial chain, the force ``F3`` on
+    the last body at the world point ``pe``): ``(d ID / d q, d ID / d qd, d ID / d F3)``.
+
+    Derivation (world frame, spatial vectors about the origin): joint j turns the bodies
+    k >= j rigidly about S_j, and a rigid motion of everything leaves each ID_i invariant; so
+    d/dq_j equals minus the effect of turning what does not move: the velocity v_{j-1} and
+    acceleration a_{j-1} (gravity included) of body j-1 and the world-fixed force. With
+    psi_j = v_{j-1} x S_j, e_j = v_{j-1} x psi_j - S_j x a_{j-1} and, for the subtree m,
+    composite inertia I^C_m, its rate B_m (sum of vel_k x* I_k - I_k vel_k x), momentum H_m
+    and transmitted force F_m:
+
+        d ID_i / d q_j  = S_i . (I^C_m e_j + B_m psi_j + psi_j x* H_m) + [j > i] S_i . (S_j x* F_j)
+        d ID_i / d qd_j = S_i . (2 I^C_m psi_j + B_m S_j + S_j x* H_m),          m = max(i, j),
+
+    the world-frame form of Carpentier and Mansard's RNEA derivatives (RSS 2018). For j <= i
+    the dot products are taken with S_i's row vectors sigma_i = I^C_i S_i and
+    rho_i = B_i S_i - S_i x* H_i, once per row. The external force: ID_i has
+    -F . (z_i x (pe - p_i)), whose q_j derivative turns z_i x (pe - p_i) about z_j."""
+    n = len(joints)
+    S, vel, acc, ins = [], [], [], []
+    v_prev = (ca.SX.zeros(3), ca.SX.zeros(3))
+    a_prev = (ca.SX.zeros(3), ca.vertcat(0, 0, g))
+    before = []  # (v_{k-1}, a_{k-1})
     for k, j in enumerate(joints):
-        a, pt, c = ca.SX.sym(f"a{k}", 3), ca.SX.sym(f"p{k}", 3), ca.SX.sym(f"c{k}", 3)
-        I, e = _sym_inertia(f"I{k}")
-        out.append(_WorldJoint(j.kind, a, pt, c, I, j.m))
-        syms += [a, pt, c, e]
-        cw, Iw = j.com_world(), j.inertia_world()
-        vals += [j.axis, j.point, cw, _sym6(Iw)]
-        actual.append((j.axis, j.point, cw, Iw))
-    return out, ca.vertcat(*syms), ca.vertcat(*vals), actual
-
-
-def _tangents(actual: list, pe) -> ca.SX:
-    """d(kinematic inputs, rod end) / d q_i for i = 0..8, one column each (fact 2 above):
-    a vector v turns into z_i x v, a point r into z_i x (r - p_i), an inertia I into
-    [z_i]x I - I [z_i]x."""
-    cols = []
-    for i in range(len(actual)):
-        zi, pi = actual[i][0], actual[i][1]
-        Z = _cross_matrix(zi)
-        rows = []
-        for k, (a, pt, c, Iw) in enumerate(actual):
-            moves_joint = k > i        # joint k sits on body k-1
-            moves_body = k >= i
-            rows += [ca.cross(zi, a) if moves_joint else ca.SX.zeros(3),
-                     ca.cross(zi, pt - pi) if moves_joint else ca.SX.zeros(3),
-                     ca.cross(zi, c - pi) if moves_body else ca.SX.zeros(3),
-                     _sym6(Z @ Iw - Iw @ Z) if moves_body else ca.SX.zeros(6)]
-        rows.append(ca.cross(zi, pe - pi))
-        cols.append(ca.vertcat(*rows))
-    return ca.horzcat(*cols)
+        if j.kind != "R":
+            raise ValueError("rnea_derivatives: revolute joints only")
+        s = (j.axis, ca.cross(j.point, j.axis))
+        sq = _scale(qd[k], s)
+        v = _add(v_prev, sq)
+        a = _add(a_prev, _scale(qdd[k], s), _mx(v, sq))
+        c = j.com_world()
+        I_O = _sym6(j.inertia_world()) + j.m * ca.vertcat(
+            c[1] ** 2 + c[2] ** 2, c[0] ** 2 + c[2] ** 2, c[0] ** 2 + c[1] ** 2,
+            -c[0] * c[1], -c[0] * c[2], -c[1] * c[2])
+        S.append(s); before.append((v_prev, a_prev)); vel.append(v); acc.append(a)
+        ins.append((I_O, j.m * c, j.m))
+        v_prev, a_prev = v, a
+    # backward pass: composites of the subtree k..n-1
+    Ic, Bc, Hc, Fc = [None] * n, [None] * n, [None] * n, [None] * n
+    for k in reversed(range(n)):
+        I = ins[k]
+        h = _inertia_apply(I, vel[k])
+        f = _add(_inertia_apply(I, acc[k]), _fx(vel[k], h))
+        B = _inertia_rate(I, vel[k])
+        if k == n - 1:
+            Ic[k], Bc[k], Hc[k], Fc[k] = I, B, h, f
+        else:
+            Ic[k], Bc[k], Hc[k], Fc[k] = (_inertia_add(Ic[k + 1], I), _inertia_add(Bc[k + 1], B),
+                                          _add(Hc[k + 1], h), _add(Fc[k + 1], f))
+    dq = ca.SX.zeros(n, n)
+    dqd = ca.SX.zeros(n, n)
+    psi, e = [], []
+    for j in range(n):
+        vp, ap = before[j]
+        ps = _mx(vp, S[j])
+        psi.append(ps)
+        e.append(_add(_mx(vp, ps), _scale(-1, _mx(S[j], ap))))
+    for m in range(n):
+        sigma = _inertia_apply(Ic[m], S[m])
+        rho = _add(_inertia_apply(Bc[m], S[m]), _scale(-1, _fx(S[m], Hc[m])))
+        # j <= i = m: the row vectors of S_m
+        for j in range(m + 1):
+            dq[m, j] = _dot(e[j], sigma) + _dot(psi[j], rho)
+            dqd[m, j] = 2 * _dot(psi[j], sigma) + _dot(S[j], rho)
+        # j = m > i: one force vector per column
+        Phi = _add(_inertia_apply(Ic[m], e[m]), _inertia_apply(Bc[m], psi[m]), _fx(psi[m], Hc[m]),
+                   _fx(S[m], Fc[m]))
+        Psi = _add(_scale(2, _inertia_apply(Ic[m], psi[m])), rho, _scale(2, _fx(S[m], Hc[m])))
+        for i in range(m):
+            dq[i, m] = _dot(S[i], Phi)
+            dqd[i, m] = _dot(S[i], Psi)
+    # external force: ID_i -= F . c_i, c_i = z_i x (pe - p_i)
+    cols = [ca.cross(j.axis, pe - j.point) for j in joints]
+    for i in range(n):
+        for jj in range(n):
+            zc = ca.cross(joints[jj].axis, cols[i]) if jj <= i else ca.cross(joints[i].axis, cols[jj])
+            dq[i, jj] = dq[i, jj] - ca.dot(F3, zc)
+    dF = -ca.horzcat(*cols).T
+    return dq, dqd, dF
 
 
 def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
@@ -134,7 +222,6 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
     L, Dg = dyn.ldl_factors(M)
     pe = system.rod_end_position(q, P)
-    F = ca.SX.sym("F", 2)
     rhs = ca.vertcat(*[tau9[i] for i in range(N_Q)]) - dyn.rnea(js, qd, ca.SX.zeros(N_Q), P.g, (system.external_force(F_ext), pe))
     dfric = ca.SX.zeros(N_Q, N_Q)
     if friction:
@@ -143,20 +230,9 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         dfric = ca.jacobian(fr, qd)
     qdd = _ldl_solve(L, Dg, rhs)
 
-    # the inverse dynamics on symbolic kinematics, differentiated, then evaluated at the state
-    sj, ksym, kval, actual = _symbolic_joints(js)
-    pe_s, qd_s, qdd_s = ca.SX.sym("pe", 3), ca.SX.sym("qd", N_Q), ca.SX.sym("qdd", N_Q)
-    ID = dyn.rnea(sj, qd_s, qdd_s, P.g, (system.external_force(F), pe_s))
-    kin_s = ca.vertcat(ksym, pe_s)
-    kin = ca.vertcat(kval, pe)
-    tangents = _tangents(actual, pe)
-    T = ca.SX.sym("T", tangents.sparsity())  # structural zeros: joint i moves bodies >= i only
-    seeds = ca.diagcat(T, ca.SX.eye(N_Q))
-    dID = ca.jtimes(ID, ca.vertcat(kin_s, qd_s), seeds)
-    dq, dqd, dF = ca.substitute(
-        [dID[:, :N_Q], dID[:, N_Q:], ca.jacobian(ID, F)],
-        [kin_s, T, qd_s, qdd_s, F],
-        [ca.densify(kin), tangents, qd, qdd, ca.vertcat(F_ext[0], F_ext[1])])
+    F3 = system.external_force(F_ext)
+    dq, dqd, dF = rnea_derivatives(js, qd, qdd, P.g, F3, pe)
+    dF = dF[:, :2]
     rhs_d = ca.horzcat(-dq, dfric - dqd, ca.SX.eye(N_Q), -dF)
     sol = _ldl_solve(L, Dg, rhs_d)
     return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], sol[:, 2 * N_Q:3 * N_Q], sol[:, 3 * N_Q:]
