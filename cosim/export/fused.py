@@ -63,7 +63,9 @@ GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "r
                       "rt_n_der", "rt_category_names", "rt_invalidate", "rt_state_size",
                       "rt_state_write", "rt_state_check", "rt_model_info",
                       # bookkeeping on the instance itself (the fused one's own h and states)
-                      "rt_check_step", "rt_state_alloc", "rt_state_owned", "rt_state_free"}
+                      "rt_check_step", "rt_state_alloc", "rt_state_owned", "rt_state_free",
+                      # refuses a non-continuous model (fmi2.c stops before: no fwd function)
+                      "rt_directional_vr"}
 RENAMED_RT_SYMBOLS = {"rt_alloc_arrays", "rt_free_arrays", "rt_set_defaults", "rt_ensure_x0",
                       "rt_check_parameters", "rt_derivatives", "rt_outputs", "rt_get_real",
                       "rt_do_step", "rt_directional", "rt_state_read"}

@@ -451,8 +451,6 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
     const char* F = "fmi2GetDirectionalDerivative";
-    size_t k;
-    int i;
     BEGIN(fmi2GetDirectionalDerivative, READABLE, ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
     if (nUnknown == 0) return fmi2OK;
@@ -462,37 +460,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         NOT_NULL(vKnown_ref, F)
         NOT_NULL(dvKnown, F)
     }
-    for (i = 0; i < S->m->nx; i++) S->dx[i] = 0.0;
-    for (i = 0; i < S->m->nu; i++) S->du[i] = 0.0;
-    for (k = 0; k < nKnown; k++) {
-        rt_var_kind kind = rt_classify(S->m, vKnown_ref[k], &i);
-        if (!isfinite(dvKnown[k]))
-            return ERR(S, "%s: seed %g for %s is not finite", F, dvKnown[k],
-                       rt_var_name(S->m, vKnown_ref[k]));
-        if (kind == V_X) S->dx[i] += dvKnown[k];
-        else if (kind == V_U) S->du[i] += dvKnown[k];
-        else if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)vKnown_ref[k]);
-        else
-            return ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
-                       rt_var_name(S->m, vKnown_ref[k]), (unsigned)vKnown_ref[k]);
-    }
-    for (k = 0; k < nUnknown; k++) {
-        rt_var_kind kind = rt_classify(S->m, vUnknown_ref[k], &i);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)vUnknown_ref[k]);
-        if (kind != V_DX && kind != V_Y && kind != V_X)
-            return ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
-                       rt_var_name(S->m, vUnknown_ref[k]), (unsigned)vUnknown_ref[k]);
-    }
-    if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return fail(S);
-    for (k = 0; k < nUnknown; k++) {
-        rt_var_kind kind = rt_classify(S->m, vUnknown_ref[k], &i);
-        dvUnknown[k] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
-        if (!isfinite(dvUnknown[k])) /* FMI 2.0 allows no fmi2Discard here */
-            return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
-                       rt_var_name(S->m, vUnknown_ref[k]), dvUnknown[k]);
-    }
+    if (rt_directional_vr(S, F, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown,
+                          dvUnknown) != RT_OK)
+        return fail(S);
     return fmi2OK;
 }
 

@@ -596,8 +596,6 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
     const char* F = "fmi3GetDirectionalDerivative";
-    size_t k;
-    int i;
     BEGIN(fmi3GetDirectionalDerivative, READABLE, ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
     if (nSeed != nKnowns || nSensitivity != nUnknowns)
@@ -612,37 +610,8 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
         NOT_NULL(knowns, F)
         NOT_NULL(seed, F)
     }
-    for (i = 0; i < S->m->nx; i++) S->dx[i] = 0.0;
-    for (i = 0; i < S->m->nu; i++) S->du[i] = 0.0;
-    for (k = 0; k < nKnowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, knowns[k], &i);
-        if (!isfinite(seed[k]))
-            return ERR(S, "%s: seed %g for %s is not finite", F, seed[k],
-                       rt_var_name(S->m, knowns[k]));
-        if (kind == V_X) S->dx[i] += seed[k];
-        else if (kind == V_U) S->du[i] += seed[k];
-        else if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)knowns[k]);
-        else
-            return ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
-                       rt_var_name(S->m, knowns[k]), (unsigned)knowns[k]);
-    }
-    for (k = 0; k < nUnknowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, unknowns[k], &i);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "%s: unknown value reference %u", F, (unsigned)unknowns[k]);
-        if (kind != V_DX && kind != V_Y && kind != V_X)
-            return ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
-                       rt_var_name(S->m, unknowns[k]), (unsigned)unknowns[k]);
-    }
-    if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return fail(S);
-    for (k = 0; k < nUnknowns; k++) {
-        rt_var_kind kind = rt_classify(S->m, unknowns[k], &i);
-        sensitivity[k] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
-        if (!isfinite(sensitivity[k]))
-            return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
-                       rt_var_name(S->m, unknowns[k]), sensitivity[k]);
-    }
+    if (rt_directional_vr(S, F, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity) != RT_OK)
+        return fail(S);
     return fmi3OK;
 }
 

@@ -135,11 +135,13 @@ int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     S->res = zalloc(S, (size_t)sr, sizeof(double*), &f);
     S->iw = zalloc(S, (size_t)si, sizeof(rt_int), &f);
     S->w = zalloc(S, (size_t)sw, sizeof(double), &f);
-    if (m->jac.eval) {
-        S->jac = zalloc(S, (nx + ny) * (nx + nu), sizeof(double), &f);
-        S->jac_key = zalloc(S, 1 + nx + nu + (size_t)m->np, sizeof(double), &f);
+    if (m->jac.eval) S->jac = zalloc(S, (nx + ny) * (nx + nu), sizeof(double), &f);
+    if (m->kind == RT_CONTINUOUS) {
+        S->dd_vr = zalloc(S, rt_n_vr(m), sizeof(unsigned int), &f);
+        S->dd_row = zalloc(S, rt_n_vr(m), sizeof(int), &f);
     }
     S->jac_ok = 0;
+    S->dd_n = 0;
     if (f) {
         rt_log(S, RT_ERROR, LOG_ERROR, "out of memory while instantiating %s", m->model_identifier);
         return RT_ERROR;
@@ -153,7 +155,7 @@ void rt_free_arrays(rt_instance* S) {
                      (void**)&S->k3, (void**)&S->k4, (void**)&S->xt, (void**)&S->dx,
                      (void**)&S->du, (void**)&S->ddx, (void**)&S->ddy, (void**)&S->arg,
                      (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data,
-                     (void**)&S->jac, (void**)&S->jac_key, (void**)&S->x_good};
+                     (void**)&S->jac, (void**)&S->dd_vr, (void**)&S->dd_row, (void**)&S->x_good};
     size_t i;
     free_states(S); /* FMI: FreeInstance frees all memory the instance's functions allocated */
     for (i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) {
@@ -331,6 +333,7 @@ static int call(rt_instance* S, const rt_function* f, const char* what, int n_in
 void rt_invalidate(rt_instance* S) {
     S->xdot_ok = 0;
     S->y_ok = 0;
+    S->jac_ok = 0;
 }
 
 int rt_ensure_x0(rt_instance* S) {
@@ -575,21 +578,20 @@ int rt_do_step(rt_instance* S, double t0, double H) {
     return status;
 }
 
-/* The Jacobian cache is keyed on a copy of (t, x, u, p) rather than on the invalidation flags,
- * so that it stays correct whatever path (set, step, FMU state) changed them. */
-static int jac_key_matches(rt_instance* S) {
-    const rt_model* m = S->m;
-    double* k = S->jac_key;
-    int ok = S->jac_ok && k[0] == S->t && !memcmp(k + 1, S->x, (size_t)m->nx * sizeof(double))
-             && !memcmp(k + 1 + m->nx, S->u, (size_t)m->nu * sizeof(double))
-             && !memcmp(k + 1 + m->nx + m->nu, S->p, (size_t)m->np * sizeof(double));
-    if (!ok) {
-        k[0] = S->t;
-        memcpy(k + 1, S->x, (size_t)m->nx * sizeof(double));
-        memcpy(k + 1 + m->nx, S->u, (size_t)m->nu * sizeof(double));
-        memcpy(k + 1 + m->nx + m->nu, S->p, (size_t)m->np * sizeof(double));
-    }
-    return ok;
+/* The Jacobian J = d(xdot; y)/d(x; u) of the current (x, u, p) (m->jac), evaluated once after
+ * each change: every path that changes x, u or p (setters, steps, FMU states, x0) goes through
+ * rt_invalidate, which clears jac_ok as it clears the derivative cache. */
+static int ensure_jacobian(rt_instance* S) {
+    const double* in[3];
+    double* out[1];
+    if (S->jac_ok) return RT_OK;
+    in[0] = S->x;
+    in[1] = S->u;
+    in[2] = S->p;
+    out[0] = S->jac;
+    if (call(S, &S->m->jac, "jac", 3, in, 1, out) != RT_OK) return RT_ERROR;
+    S->jac_ok = 1;
+    return RT_OK;
 }
 
 int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy) {
@@ -597,19 +599,10 @@ int rt_directional(rt_instance* S, const double* dx, const double* du, double* d
     const double* in[5];
     double* out[2];
     if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
-    in[0] = S->x;
-    in[1] = S->u;
-    in[2] = S->p;
     if (m->jac.eval && S->jac) {
-        /* J (dx; du) from the Jacobian of this state, skipping zero seeds: one call per unit
-         * seed (how CVODE-type importers build the Jacobian) costs one column */
+        /* J (dx; du), skipping zero seeds */
         int nr = m->nx + m->ny, nz = m->nx + m->nu, r, c;
-        if (!jac_key_matches(S)) {
-            S->jac_ok = 0; /* a failed evaluation leaves no valid cache behind */
-            out[0] = S->jac;
-            if (call(S, &m->jac, "jac", 3, in, 1, out) != RT_OK) return RT_ERROR;
-            S->jac_ok = 1;
-        }
+        if (ensure_jacobian(S) != RT_OK) return RT_ERROR;
         for (r = 0; r < m->nx; r++) dxdot[r] = 0.0;
         for (r = 0; r < m->ny; r++) dy[r] = 0.0;
         for (c = 0; c < nz; c++) {
@@ -621,11 +614,121 @@ int rt_directional(rt_instance* S, const double* dx, const double* du, double* d
         }
         return RT_OK;
     }
+    in[0] = S->x;
+    in[1] = S->u;
+    in[2] = S->p;
     in[3] = dx;
     in[4] = du;
     out[0] = dxdot;
     out[1] = dy;
     return call(S, &m->fwd, "fwd", 5, in, 2, out);
+}
+
+/* Row of an unknown in J: 0..nx-1 a derivative, nx..nx+ny-1 an output, -1-i the state x_i
+ * (whose derivative is its own seed). Logs and returns RT_ERROR for anything else. */
+static int unknown_row(rt_instance* S, const char* F, unsigned int vr, int* row) {
+    int i;
+    switch (rt_classify(S->m, vr, &i)) {
+    case V_DX: *row = i; return RT_OK;
+    case V_Y: *row = S->m->nx + i; return RT_OK;
+    case V_X: *row = -1 - i; return RT_OK;
+    case V_UNKNOWN: LOG_ERR(S, "%s: unknown value reference %u", F, vr); return RT_ERROR;
+    default:
+        LOG_ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
+                rt_var_name(S->m, vr), vr);
+        return RT_ERROR;
+    }
+}
+
+/* Rows of all unknowns: the cached ones if the list is the last call's (a memcmp of the
+ * references), else checked and, if it fits, cached. *rows = NULL: too long to cache, the
+ * caller classifies each one again (they are valid). */
+static int unknown_rows(rt_instance* S, const char* F, const unsigned int* vr, size_t n,
+                        const int** rows) {
+    size_t k;
+    int r, fits = n <= rt_n_vr(S->m);
+    if (n == S->dd_n && !memcmp(S->dd_vr, vr, n * sizeof *vr)) {
+        *rows = S->dd_row;
+        return RT_OK;
+    }
+    S->dd_n = 0;
+    *rows = NULL;
+    for (k = 0; k < n; k++)
+        if (unknown_row(S, F, vr[k], fits ? &S->dd_row[k] : &r) != RT_OK) return RT_ERROR;
+    if (!fits) return RT_OK;
+    memcpy(S->dd_vr, vr, n * sizeof *vr);
+    S->dd_n = n;
+    *rows = S->dd_row;
+    return RT_OK;
+}
+
+int rt_directional_vr(rt_instance* S, const char* F, const unsigned int* unknowns, size_t n_unknowns,
+                      const unsigned int* knowns, size_t n_knowns, const double* seed,
+                      double* sensitivity) {
+    const rt_model* m = S->m;
+    const int* rows;
+    size_t j, k;
+    int i, r, nr = m->nx + m->ny;
+    if (m->kind != RT_CONTINUOUS || !S->dd_vr) {
+        LOG_ERR(S, "%s: not provided by %s", F, m->model_identifier);
+        return RT_ERROR;
+    }
+    for (j = 0; j < n_knowns; j++) { /* everything is checked before anything is computed */
+        rt_var_kind kind = rt_classify(m, knowns[j], &i);
+        if (!isfinite(seed[j])) {
+            LOG_ERR(S, "%s: seed %g for %s is not finite", F, seed[j], rt_var_name(m, knowns[j]));
+            return RT_ERROR;
+        }
+        if (kind == V_UNKNOWN) {
+            LOG_ERR(S, "%s: unknown value reference %u", F, knowns[j]);
+            return RT_ERROR;
+        }
+        if (kind != V_X && kind != V_U) {
+            LOG_ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
+                    rt_var_name(m, knowns[j]), knowns[j]);
+            return RT_ERROR;
+        }
+    }
+    if (unknown_rows(S, F, unknowns, n_unknowns, &rows) != RT_OK) return RT_ERROR;
+    if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
+    if (m->jac.eval && S->jac) {
+        /* sensitivity = sum over the known columns of J times their seeds; a unit seed (one
+         * known, as importers build the Jacobian) copies one column */
+        if (ensure_jacobian(S) != RT_OK) return RT_ERROR;
+        for (k = 0; k < n_unknowns; k++) sensitivity[k] = 0.0;
+        for (j = 0; j < n_knowns; j++) {
+            const double* col;
+            double s = seed[j];
+            int c = rt_classify(m, knowns[j], &i) == V_X ? i : m->nx + i;
+            if (s == 0.0) continue;
+            col = S->jac + (size_t)c * (size_t)nr;
+            for (k = 0; k < n_unknowns; k++) {
+                if (rows) r = rows[k];
+                else unknown_row(S, F, unknowns[k], &r);
+                sensitivity[k] += r >= 0 ? col[r] * s : (c == -1 - r ? s : 0.0);
+            }
+        }
+    } else { /* no Jacobian: one forward-mode evaluation of the dense seed */
+        for (i = 0; i < m->nx; i++) S->dx[i] = 0.0;
+        for (i = 0; i < m->nu; i++) S->du[i] = 0.0;
+        for (j = 0; j < n_knowns; j++) {
+            if (rt_classify(m, knowns[j], &i) == V_X) S->dx[i] += seed[j];
+            else S->du[i] += seed[j];
+        }
+        if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return RT_ERROR;
+        for (k = 0; k < n_unknowns; k++) {
+            if (rows) r = rows[k];
+            else unknown_row(S, F, unknowns[k], &r);
+            sensitivity[k] = r < 0 ? S->dx[-1 - r] : r < m->nx ? S->ddx[r] : S->ddy[r - m->nx];
+        }
+    }
+    for (k = 0; k < n_unknowns; k++)
+        if (!isfinite(sensitivity[k])) {
+            LOG_ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
+                    rt_var_name(m, unknowns[k]), sensitivity[k]);
+            return RT_ERROR;
+        }
+    return RT_OK;
 }
 
 /* ---------------------------------------------------------------- FMU state */

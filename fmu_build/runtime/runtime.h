@@ -80,11 +80,15 @@ struct rt_instance {
     rt_int* iw;
     double* w;
 
-    /* directional derivatives (RT_CONTINUOUS with m->jac): the Jacobian and the (t, x, u, p)
-     * it was computed at; recomputed when any of them differs */
-    double* jac;     /* (nx+ny) * (nx+nu), column-major */
-    double* jac_key; /* 1 + nx + nu + np */
+    /* directional derivatives (RT_CONTINUOUS with m->jac): the Jacobian of the current
+     * (x, u, p), valid while jac_ok (cleared by rt_invalidate, like xdot_ok); and the last
+     * list of unknowns with their Jacobian rows, so that a run of calls with the same
+     * unknowns (one per seed, as CVODE-type importers build the Jacobian) classifies once */
+    double* jac;          /* (nx+ny) * (nx+nu), column-major */
     int jac_ok;
+    unsigned int* dd_vr;  /* the unknowns of the last call, up to rt_n_vr entries */
+    int* dd_row;          /* their rows: 0..nx+ny-1 in jac, or -1-i for the state x_i */
+    size_t dd_n;          /* entries cached (0: none) */
 };
 
 /* Value reference layout: 0 time, then x, der(x) (continuous only), u, y, p, step. */
@@ -121,6 +125,13 @@ int rt_get_real(rt_instance* S, unsigned vr, double* value);
 int rt_do_step(rt_instance* S, double t0, double H);
 /* seeds dx (nx), du (nu) -> dxdot (nx), dy (ny), for continuous models */
 int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy);
+/* The FMI GetDirectionalDerivative of both versions, after their argument-count and NULL
+ * checks: sensitivity[k] = sum_j d unknowns[k] / d knowns[j] * seed[j]. Checks the value
+ * references and seeds first (logging as function F), then answers from the Jacobian of
+ * the current (x, u, p), computed once after each change. RT_OK or RT_ERROR (logged). */
+int rt_directional_vr(rt_instance* S, const char* F, const unsigned int* unknowns, size_t n_unknowns,
+                      const unsigned int* knowns, size_t n_knowns, const double* seed,
+                      double* sensitivity);
 
 /* FMU states are allocated and owned by the instance; rt_free_arrays frees those still
  * outstanding. rt_state_owned tells whether a pointer is one of this instance's states. */
