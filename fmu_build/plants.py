@@ -137,7 +137,8 @@ def rigid_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
                    states, inputs, TOOL_POSITION, _not_elastic, H_INT_RIGID)
     z = ca.vertcat(x, u)
     J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:], system.input_map(tau), F, P, z)
-    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
+    defn.jacobian = dynamics_derivatives.state_jacobian(
+        xdot, y, z, slice(9, 18), J_qdd, dynamics_derivatives.tool_position_jacobian(x[:9], P, z))
     return defn
 
 
@@ -184,7 +185,8 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     z = ca.vertcat(x, u)
     J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:18], system.input_map(system.spring_torque(x, P)),
                                                        u[7:], P, z)
-    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
+    defn.jacobian = dynamics_derivatives.state_jacobian(
+        xdot, y, z, slice(9, 18), J_qdd, dynamics_derivatives.tool_position_jacobian(x[:9], P, z))
     return defn
 
 
@@ -224,7 +226,8 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition
     J_qdd = dynamics_derivatives.acceleration_jacobian(
         x[:9], x[9:], system.input_map(tau), F, P, z,
         rotor_inertia=singular_perturbation.reflected_rotor_inertia(P, K_tau_list))
-    defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
+    defn.jacobian = dynamics_derivatives.state_jacobian(
+        xdot, y, z, slice(9, 18), J_qdd, dynamics_derivatives.tool_position_jacobian(x[:9], P, z))
     return defn
 
 

@@ -28,9 +28,12 @@ the next step towards the 6x goal of issue 12.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 
 from . import dynamics as dyn
+from . import kinematics as kin
 from . import system
 from .parameters import Params
 
@@ -51,6 +54,25 @@ def _ldl_solve(L: list, Dg: list, B: ca.SX) -> ca.SX:
             x[i] = y[i] * inv[i] - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
+
+
+def _ldl_inverse(L: list, Dg: list) -> ca.SX:
+    """(L diag(Dg) L^T)^-1 = L^-T diag(Dg)^-1 L^-1, each entry of the upper half computed once
+    (about 600 operations for 9 x 9, a third less than solving for the identity's columns)."""
+    n = len(Dg)
+    X = [[None] * n for _ in range(n)]  # X = L^-1, unit lower triangular
+    for k in range(n):
+        X[k][k] = ca.SX(1)
+        for i in range(k + 1, n):
+            X[i][k] = -sum((L[i][m] * X[m][k] for m in range(k, i)), ca.SX(0))
+    inv = [1 / d for d in Dg]
+    M = ca.SX(n, n)
+    for b in range(n):
+        Y = [X[k][b] * inv[k] for k in range(b, n)]
+        for a in range(b + 1):
+            M[a, b] = sum((X[k][a] * Y[k - b] for k in range(b, n)), ca.SX(0))
+            M[b, a] = M[a, b]
+    return M
 
 
 def _sym6(M) -> ca.SX:
@@ -89,52 +111,99 @@ def _dot(a, b):
     return ca.dot(a[0], b[0]) + ca.dot(a[1], b[1])
 
 
-def _sym_mul(I6, w):
-    """I w for a symmetric 3x3 given by its entries (xx yy zz xy xz yz)."""
-    return ca.vertcat(I6[0] * w[0] + I6[3] * w[1] + I6[4] * w[2],
-                      I6[3] * w[0] + I6[1] * w[1] + I6[5] * w[2],
-                      I6[4] * w[0] + I6[5] * w[1] + I6[2] * w[2])
+def _parallel_axis(m, c):
+    """m (|c|^2 1 - c c^T): the shift of a body's inertia from its centre of mass to the origin,
+    written as in dynamics.composite_mass_matrix."""
+    return m * (ca.dot(c, c) * ca.SX.eye(3) - c @ c.T)
 
 
 def _inertia_apply(I, m):
-    """A spatial inertia (I_O, h, M) about the origin (rotational inertia about the origin,
-    first moment M c, mass) applied to a motion: (I_O w + h x v, M v + w x h)."""
+    """A spatial inertia (I_O, h, M) about the origin (3x3 rotational inertia about the
+    origin, first moment M c, mass) applied to a motion: (I_O w + h x v, M v + w x h), the
+    expressions of :func:`dynamics.composite_mass_matrix` (so that the generated code shares
+    them)."""
     I_O, h, M = I
-    return (_sym_mul(I_O, m[0]) + ca.cross(h, m[1]), M * m[1] + ca.cross(m[0], h))
+    return (I_O @ m[0] + ca.cross(h, m[1]), M * m[1] + ca.cross(m[0], h))
 
 
 def _inertia_rate(I, vel):
     """d/dt of the spatial inertia (I_O, h, M) of a body moving with the spatial velocity
     vel = (w, v) (= vel x* I - I vel x): (dI_O, dh, 0) with dh = M v + w x h and
-    dI_O = [w]x I_O - I_O [w]x + 2 (h.v) 1 - v h^T - h v^T."""
+    dI_O = [w]x I_O - I_O [w]x + 2 (h.v) 1 - v h^T - h v^T (symmetric, built from 6 entries)."""
     I_O, h, M = I
     w, v = vel
-    A = ca.vertcat(ca.horzcat(I_O[0], I_O[3], I_O[4]), ca.horzcat(I_O[3], I_O[1], I_O[5]),
-                   ca.horzcat(I_O[4], I_O[5], I_O[2]))
-    C = _cross_matrix(w) @ A
-    R = C + C.T  # [w]x A - A [w]x, as A [w]x = -([w]x A)^T for a symmetric A
+    C = _cross_matrix(w) @ I_O
     hv = ca.dot(h, v)
-    dI = ca.vertcat(R[0, 0] + 2 * hv - 2 * v[0] * h[0], R[1, 1] + 2 * hv - 2 * v[1] * h[1],
-                    R[2, 2] + 2 * hv - 2 * v[2] * h[2], R[0, 1] - v[0] * h[1] - h[0] * v[1],
-                    R[0, 2] - v[0] * h[2] - h[0] * v[2], R[1, 2] - v[1] * h[2] - h[1] * v[2])
-    return (dI, M * v + ca.cross(w, h), 0)
+    d = [[None] * 3 for _ in range(3)]
+    for r in range(3):
+        for c in range(r, 3):
+            # [w]x I_O - I_O [w]x = C + C^T, as I_O [w]x = -([w]x I_O)^T for a symmetric I_O
+            d[r][c] = C[r, c] + C[c, r] - v[r] * h[c] - h[r] * v[c] + (2 * hv if r == c else 0)
+            d[c][r] = d[r][c]
+    return (ca.vertcat(*[ca.horzcat(*row) for row in d]), M * v + ca.cross(w, h), 0)
 
 
 def _inertia_add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-def rnea_derivatives(joints: list[dyn.Joint], qd, qdd, g, F3, pe) -> tuple[ca.SX, ca.SX, ca.SX]:
+@dataclass
+class _Chain:
+    """The velocity-dependent part of the RNEA in spatial form (world frame), shared by the bias
+    forces and their derivatives: per body k its joint's unit motion S_k, velocity v_k,
+    acceleration at zero joint acceleration a0_k (gravity as an upward base acceleration),
+    spatial inertia (I_O, h, M), momentum I_k v_k and force f0_k = I_k a0_k + v_k x* I_k v_k."""
+
+    S: list
+    vel: list
+    acc0: list
+    ins: list
+    mom: list
+    f0: list
+    base_acc: tuple
+
+    @staticmethod
+    def of(joints: list[dyn.Joint], qd, g) -> "_Chain":
+        v_prev = (ca.SX.zeros(3), ca.SX.zeros(3))
+        a_prev = (ca.SX.zeros(3), ca.vertcat(0, 0, g))
+        ch = _Chain([], [], [], [], [], [], a_prev)
+        for k, j in enumerate(joints):
+            if j.kind != "R":
+                raise ValueError("rnea_derivatives: revolute joints only")
+            s = (j.axis, ca.cross(j.point, j.axis))
+            sq = _scale(qd[k], s)
+            v = _add(v_prev, sq)
+            a = _add(a_prev, _mx(v, sq))
+            c = j.com_world()
+            I = (j.inertia_world() + _parallel_axis(j.m, c), j.m * c, j.m)
+            h = _inertia_apply(I, v)
+            ch.S.append(s); ch.vel.append(v); ch.acc0.append(a); ch.ins.append(I); ch.mom.append(h)
+            ch.f0.append(_add(_inertia_apply(I, a), _fx(v, h)))
+            v_prev, a_prev = v, a
+        return ch
+
+    def bias(self) -> ca.SX:
+        """C qd + g of (2.43): the RNEA at zero joint acceleration, ID_i = S_i . sum_k>=i f0_k."""
+        n = len(self.S)
+        out, F = [None] * n, None
+        for k in reversed(range(n)):
+            F = self.f0[k] if F is None else _add(F, self.f0[k])
+            out[k] = _dot(self.S[k], F)
+        return ca.vertcat(*out)
+
+
+def rnea_derivatives(ch: _Chain, qdd, F3, pe, joints: list[dyn.Joint]) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Closed-form partial derivatives of the inverse dynamics ``ID = D qdd + C qd + g - J_e^T F``
     (the RNEA of :func:`dynamics.rnea`, revolute joints in a serial chain, the force ``F3`` on
-    the last body at the world point ``pe``): ``(d ID / d q, d ID / d qd, d ID / d F3)``.
+    the last body at the world point ``pe``) at the joint acceleration ``qdd``:
+    ``(d ID / d q, d ID / d qd, d ID / d F3)``.
 
     Derivation (world frame, spatial vectors about the origin): joint j turns the bodies
     k >= j rigidly about S_j, and a rigid motion of everything leaves each ID_i invariant; so
     d/dq_j equals minus the effect of turning what does not move: the velocity v_{j-1} and
     acceleration a_{j-1} (gravity included) of body j-1 and the world-fixed force. With
     psi_j = v_{j-1} x S_j, e_j = v_{j-1} x psi_j - S_j x a_{j-1} and, for the subtree m,
-    composite inertia I^C_m, its rate B_m (sum of vel_k x* I_k - I_k vel_k x), momentum H_m
+    composite inertia I^C_m, its rate B_m (sum of v_k x* I_k - I_k v_k x), momentum H_m
     and transmitted force F_m:
 
         d ID_i / d q_j  = S_i . (I^C_m e_j + B_m psi_j + psi_j x* H_m) + [j > i] S_i . (S_j x* F_j)
@@ -144,42 +213,38 @@ def rnea_derivatives(joints: list[dyn.Joint], qd, qdd, g, F3, pe) -> tuple[ca.SX
     the dot products are taken with S_i's row vectors sigma_i = I^C_i S_i and
     rho_i = B_i S_i - S_i x* H_i, once per row. The external force: ID_i has
     -F . (z_i x (pe - p_i)), whose q_j derivative turns z_i x (pe - p_i) about z_j."""
-    n = len(joints)
-    S, vel, acc, ins = [], [], [], []
-    v_prev = (ca.SX.zeros(3), ca.SX.zeros(3))
-    a_prev = (ca.SX.zeros(3), ca.vertcat(0, 0, g))
-    before = []  # (v_{k-1}, a_{k-1})
-    for k, j in enumerate(joints):
-        if j.kind != "R":
-            raise ValueError("rnea_derivatives: revolute joints only")
-        s = (j.axis, ca.cross(j.point, j.axis))
-        sq = _scale(qd[k], s)
-        v = _add(v_prev, sq)
-        a = _add(a_prev, _scale(qdd[k], s), _mx(v, sq))
-        c = j.com_world()
-        I_O = _sym6(j.inertia_world()) + j.m * ca.vertcat(
-            c[1] ** 2 + c[2] ** 2, c[0] ** 2 + c[2] ** 2, c[0] ** 2 + c[1] ** 2,
-            -c[0] * c[1], -c[0] * c[2], -c[1] * c[2])
-        S.append(s); before.append((v_prev, a_prev)); vel.append(v); acc.append(a)
-        ins.append((I_O, j.m * c, j.m))
-        v_prev, a_prev = v, a
-    # backward pass: composites of the subtree k..n-1
+    S, vel, ins = ch.S, ch.vel, ch.ins
+    n = len(S)
+    # accelerations a_k = a0_k + A_k with A_k = sum_{l<=k} S_l qdd_l; forces f_k = f0_k + I_k A_k
+    acc, frc, A = [], [], None
+    for k in range(n):
+        sa = _scale(qdd[k], S[k])
+        A = sa if A is None else _add(A, sa)
+        acc.append(_add(ch.acc0[k], A))
+        frc.append(_add(ch.f0[k], _inertia_apply(ins[k], A)))
+    # backward pass: composites of the subtree k..n-1; the composite inertia summed exactly as
+    # dynamics.composite_mass_matrix does, so that it and I^C_k S_k are shared with D
     Ic, Bc, Hc, Fc = [None] * n, [None] * n, [None] * n, [None] * n
+    M, hC, I_OC = ca.SX(0), ca.SX.zeros(3), ca.SX.zeros(3, 3)
     for k in reversed(range(n)):
-        I = ins[k]
-        h = _inertia_apply(I, vel[k])
-        f = _add(_inertia_apply(I, acc[k]), _fx(vel[k], h))
-        B = _inertia_rate(I, vel[k])
+        j = joints[k]
+        c = j.com_world()
+        M = M + j.m
+        hC = hC + j.m * c
+        I_OC = I_OC + j.inertia_world() + _parallel_axis(j.m, c)
+        Ic[k] = (I_OC, hC, M)
+        B, h, f = _inertia_rate(ins[k], vel[k]), ch.mom[k], frc[k]
         if k == n - 1:
-            Ic[k], Bc[k], Hc[k], Fc[k] = I, B, h, f
+            Bc[k], Hc[k], Fc[k] = B, h, f
         else:
-            Ic[k], Bc[k], Hc[k], Fc[k] = (_inertia_add(Ic[k + 1], I), _inertia_add(Bc[k + 1], B),
-                                          _add(Hc[k + 1], h), _add(Fc[k + 1], f))
+            Bc[k], Hc[k], Fc[k] = _inertia_add(Bc[k + 1], B), _add(Hc[k + 1], h), _add(Fc[k + 1], f)
     dq = ca.SX.zeros(n, n)
     dqd = ca.SX.zeros(n, n)
     psi, e = [], []
     for j in range(n):
-        vp, ap = before[j]
+        # body j-1's velocity and acceleration; the base is at rest, accelerated upwards by g
+        vp = vel[j - 1] if j else (ca.SX.zeros(3), ca.SX.zeros(3))
+        ap = acc[j - 1] if j else ch.base_acc
         ps = _mx(vp, S[j])
         psi.append(ps)
         e.append(_add(_mx(vp, ps), _scale(-1, _mx(S[j], ap))))
@@ -222,7 +287,11 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
     L, Dg = dyn.ldl_factors(M)
     pe = system.rod_end_position(q, P)
-    rhs = ca.vertcat(*[tau9[i] for i in range(N_Q)]) - dyn.rnea(js, qd, ca.SX.zeros(N_Q), P.g, (system.external_force(F_ext), pe))
+    F3 = system.external_force(F_ext)
+    ch = _Chain.of(js, qd, P.g)
+    # tau - (C qd + g - J_e^T F): the bias forces of the same spatial pass the derivatives use
+    rhs = (ca.vertcat(*[tau9[i] for i in range(N_Q)]) - ch.bias()
+           + ca.vertcat(*[ca.dot(F3, ca.cross(j.axis, pe - j.point)) for j in js]))
     dfric = ca.SX.zeros(N_Q, N_Q)
     if friction:
         fr = system.friction_torque(qd, P)
@@ -230,12 +299,11 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         dfric = ca.jacobian(fr, qd)
     qdd = _ldl_solve(L, Dg, rhs)
 
-    F3 = system.external_force(F_ext)
-    dq, dqd, dF = rnea_derivatives(js, qd, qdd, P.g, F3, pe)
+    dq, dqd, dF = rnea_derivatives(ch, qdd, F3, pe, js)
     dF = dF[:, :2]
-    rhs_d = ca.horzcat(-dq, dfric - dqd, ca.SX.eye(N_Q), -dF)
-    sol = _ldl_solve(L, Dg, rhs_d)
-    return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], sol[:, 2 * N_Q:3 * N_Q], sol[:, 3 * N_Q:]
+    Minv = _ldl_inverse(L, Dg)
+    sol = Minv @ ca.horzcat(-dq, dfric - dqd, -dF)
+    return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], Minv, sol[:, 2 * N_Q:]
 
 
 def acceleration_jacobian(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params, z: ca.SX,
@@ -250,9 +318,22 @@ def acceleration_jacobian(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params, z: ca.SX,
             + AF @ ca.jacobian(F, z))
 
 
-def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.SX) -> ca.SX:
+def tool_position_jacobian(q: ca.SX, P: Params, z: ca.SX) -> ca.SX:
+    """d r / d z of the tool position r = p_0^t (the plants' output) for any z that q depends
+    on: the linear part of the tool Jacobian (2.29), column i = z_{i-1} x (r - p_{i-1}) over
+    the joint axes the dynamics already has (a tenth of the operations of differentiating the
+    Denavit-Hartenberg chain)."""
+    r = kin.tool_position(q, P.d)
+    js = system.joints(q, P)
+    Jv = ca.horzcat(*[ca.cross(js[i].axis, r - js[i].point) for i in range(7)], ca.SX.zeros(3, N_Q - 7))
+    return Jv @ ca.jacobian(ca.vertcat(*[q[i] for i in range(N_Q)]), z)
+
+
+def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.SX,
+                   J_y: ca.SX | None = None) -> ca.SX:
     """d(xdot; y) / d z with the rows ``qdd_rows`` of xdot (the joint accelerations) taken from
-    ``J_qdd`` and every other row from CasADi's automatic Jacobian (they are cheap)."""
+    ``J_qdd``, the output rows from ``J_y`` if given (e.g. :func:`tool_position_jacobian`) and
+    every other row from CasADi's automatic Jacobian (they are cheap)."""
     rows = []
     n = xdot.numel()
     start, stop = qdd_rows.start, qdd_rows.stop
@@ -262,5 +343,5 @@ def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.S
     if stop < n:
         rows.append(ca.jacobian(xdot[stop:], z))
     if y.numel():
-        rows.append(ca.jacobian(y, z))
+        rows.append(J_y if J_y is not None else ca.jacobian(y, z))
     return ca.vertcat(*rows)
