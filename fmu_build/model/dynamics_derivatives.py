@@ -258,16 +258,17 @@ def rnea_derivatives(ch: _Chain, qdd, F3, pe, joints: list[dyn.Joint]) -> tuple[
         # j = m > i: one force vector per column
         Phi = _add(_inertia_apply(Ic[m], e[m]), _inertia_apply(Bc[m], psi[m]), _fx(psi[m], Hc[m]),
                    _fx(S[m], Fc[m]))
-        Psi = _add(_scale(2, _inertia_apply(Ic[m], psi[m])), rho, _scale(2, _fx(S[m], Hc[m])))
+        Psi = _add(_scale(2, _add(_inertia_apply(Ic[m], psi[m]), _fx(S[m], Hc[m]))), rho)
         for i in range(m):
             dq[i, m] = _dot(S[i], Phi)
             dqd[i, m] = _dot(S[i], Psi)
-    # external force: ID_i -= F . c_i, c_i = z_i x (pe - p_i)
+    # external force: ID_i -= F . c_i, c_i = z_i x (pe - p_i); turning c_i about z_j (j <= i)
+    # or pe about z_j (j > i) gives F . (z_min x c_max) = c_max . (F x z_min), symmetric in i, j
     cols = [ca.cross(j.axis, pe - j.point) for j in joints]
+    gs = [ca.cross(F3, j.axis) for j in joints]
     for i in range(n):
         for jj in range(n):
-            zc = ca.cross(joints[jj].axis, cols[i]) if jj <= i else ca.cross(joints[i].axis, cols[jj])
-            dq[i, jj] = dq[i, jj] - ca.dot(F3, zc)
+            dq[i, jj] = dq[i, jj] - ca.dot(cols[max(i, jj)], gs[min(i, jj)])
     dF = -ca.horzcat(*cols).T
     return dq, dqd, dF
 
@@ -302,7 +303,8 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
     dq, dqd, dF = rnea_derivatives(ch, qdd, F3, pe, js)
     dF = dF[:, :2]
     Minv = _ldl_inverse(L, Dg)
-    sol = Minv @ ca.horzcat(-dq, dfric - dqd, -dF)
+    # the signs folded into one negated D^-1 (dfric is diagonal)
+    sol = (-Minv) @ ca.horzcat(dq, dqd - ca.diag(ca.diag(dfric)), dF)
     return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], Minv, sol[:, 2 * N_Q:]
 
 

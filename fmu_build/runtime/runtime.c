@@ -695,17 +695,32 @@ int rt_directional_vr(rt_instance* S, const char* F, const unsigned int* unknown
         /* sensitivity = sum over the known columns of J times their seeds; a unit seed (one
          * known, as importers build the Jacobian) copies one column */
         if (ensure_jacobian(S) != RT_OK) return RT_ERROR;
-        for (k = 0; k < n_unknowns; k++) sensitivity[k] = 0.0;
-        for (j = 0; j < n_knowns; j++) {
-            const double* col;
-            double s = seed[j];
-            int c = rt_classify(m, knowns[j], &i) == V_X ? i : m->nx + i;
-            if (s == 0.0) continue;
-            col = S->jac + (size_t)c * (size_t)nr;
+        if (n_knowns == 1 && rows) { /* the common case, in one pass */
+            double s = seed[0];
+            int c = rt_classify(m, knowns[0], &i) == V_X ? i : m->nx + i;
+            const double* col = S->jac + (size_t)c * (size_t)nr;
+            int bad = 0;
             for (k = 0; k < n_unknowns; k++) {
-                if (rows) r = rows[k];
-                else unknown_row(S, F, unknowns[k], &r);
-                sensitivity[k] += r >= 0 ? col[r] * s : (c == -1 - r ? s : 0.0);
+                double d;
+                r = rows[k];
+                d = r >= 0 ? col[r] * s : (c == -1 - r ? s : 0.0);
+                sensitivity[k] = d;
+                bad |= !isfinite(d);
+            }
+            if (!bad) return RT_OK; /* else the check below names the first non-finite one */
+        } else {
+            for (k = 0; k < n_unknowns; k++) sensitivity[k] = 0.0;
+            for (j = 0; j < n_knowns; j++) {
+                const double* col;
+                double s = seed[j];
+                int c = rt_classify(m, knowns[j], &i) == V_X ? i : m->nx + i;
+                if (s == 0.0) continue;
+                col = S->jac + (size_t)c * (size_t)nr;
+                for (k = 0; k < n_unknowns; k++) {
+                    if (rows) r = rows[k];
+                    else unknown_row(S, F, unknowns[k], &r);
+                    sensitivity[k] += r >= 0 ? col[r] * s : (c == -1 - r ? s : 0.0);
+                }
             }
         }
     } else { /* no Jacobian: one forward-mode evaluation of the dense seed */
