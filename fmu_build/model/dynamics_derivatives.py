@@ -79,6 +79,26 @@ def _sym6(M) -> ca.SX:
     return ca.vertcat(M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2])
 
 
+class _SymmetricJoint(dyn.Joint):
+    """A joint whose world inertia R I R^T is formed entry by entry on the upper triangle and
+    mirrored (the same numbers as :meth:`dynamics.Joint.inertia_world` up to rounding, a sixth
+    fewer operations)."""
+
+    def inertia_world(self) -> ca.SX:
+        R = self.R
+        RI = R @ ca.SX(ca.vertcat(*[ca.horzcat(*row) for row in self.inertia]))
+        W = [[None] * 3 for _ in range(3)]
+        for a in range(3):
+            for b in range(a, 3):
+                W[a][b] = W[b][a] = RI[a, 0] * R[b, 0] + RI[a, 1] * R[b, 1] + RI[a, 2] * R[b, 2]
+        return ca.vertcat(*[ca.horzcat(*row) for row in W])
+
+
+def _joints(q, P: Params) -> list[dyn.Joint]:
+    return [_SymmetricJoint(j.kind, j.axis, j.point, j.R, j.origin, j.m, j.com, j.inertia)
+            for j in system.joints(q, P)]
+
+
 def _cross_matrix(w) -> ca.SX:
     return ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
 
@@ -152,9 +172,11 @@ class _Chain:
     """The velocity-dependent part of the RNEA in spatial form (world frame), shared by the bias
     forces and their derivatives: per body k its joint's unit motion S_k, velocity v_k,
     acceleration at zero joint acceleration a0_k (gravity as an upward base acceleration),
-    spatial inertia (I_O, h, M), momentum I_k v_k and force f0_k = I_k a0_k + v_k x* I_k v_k."""
+    psi_k = v_{k-1} x S_k (the rate of S_k), spatial inertia (I_O, h, M), momentum I_k v_k and
+    force f0_k = I_k a0_k + v_k x* I_k v_k."""
 
     S: list
+    psi: list
     vel: list
     acc0: list
     ins: list
@@ -166,18 +188,18 @@ class _Chain:
     def of(joints: list[dyn.Joint], qd, g) -> "_Chain":
         v_prev = (ca.SX.zeros(3), ca.SX.zeros(3))
         a_prev = (ca.SX.zeros(3), ca.vertcat(0, 0, g))
-        ch = _Chain([], [], [], [], [], [], a_prev)
+        ch = _Chain([], [], [], [], [], [], [], a_prev)
         for k, j in enumerate(joints):
             if j.kind != "R":
                 raise ValueError("rnea_derivatives: revolute joints only")
             s = (j.axis, ca.cross(j.point, j.axis))
-            sq = _scale(qd[k], s)
-            v = _add(v_prev, sq)
-            a = _add(a_prev, _mx(v, sq))
+            psi = _mx(v_prev, s)  # = v_k x S_k, the rate of S_k
+            v = _add(v_prev, _scale(qd[k], s))
+            a = _add(a_prev, _scale(qd[k], psi))
             c = j.com_world()
             I = (j.inertia_world() + _parallel_axis(j.m, c), j.m * c, j.m)
             h = _inertia_apply(I, v)
-            ch.S.append(s); ch.vel.append(v); ch.acc0.append(a); ch.ins.append(I); ch.mom.append(h)
+            ch.S.append(s); ch.psi.append(psi); ch.vel.append(v); ch.acc0.append(a); ch.ins.append(I); ch.mom.append(h)
             ch.f0.append(_add(_inertia_apply(I, a), _fx(v, h)))
             v_prev, a_prev = v, a
         return ch
@@ -245,7 +267,7 @@ def rnea_derivatives(ch: _Chain, qdd, F3, pe, joints: list[dyn.Joint]) -> tuple[
         # body j-1's velocity and acceleration; the base is at rest, accelerated upwards by g
         vp = vel[j - 1] if j else (ca.SX.zeros(3), ca.SX.zeros(3))
         ap = acc[j - 1] if j else ch.base_acc
-        ps = _mx(vp, S[j])
+        ps = ch.psi[j]
         psi.append(ps)
         e.append(_add(_mx(vp, ps), _scale(-1, _mx(S[j], ap))))
     for m in range(n):
@@ -282,7 +304,7 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
     ``rotor_inertia``: optional constant diagonal (7 entries, joints 1..7) added to the mass
     matrix, as in the quasi-static model (4.28) (:mod:`.singular_perturbation`); being
     constant, it changes only the matrix that is inverted, not d ID / d(q, qd)."""
-    js = system.joints(q, P)
+    js = _joints(q, P)
     M = dyn.composite_mass_matrix(js)
     if rotor_inertia is not None:
         M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
