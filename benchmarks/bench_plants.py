@@ -7,7 +7,12 @@
   CVODE-type importers build it);
 - pinocchio::aba and pinocchio::computeABADerivatives on the same 9-DOF model, timed in C++
   (benchmarks/pinocchio_aba.cpp) in the same run, and the ratios. Also both timed through
-  Python calls, for reference.
+  Python calls, for reference;
+- ``jacobian``: issue 12's figures for the rigid plant, through FMI 2 and through the FMI 3.0
+  build (benchmarks/fmu_calls3.c): one derivative evaluation, the whole 18 x 27 Jacobian
+  requested seed by seed (27 fmi2/fmi3GetDirectionalDerivative calls, one known each, all
+  unknowns) and by forward differences (27 extra derivative evaluations), their ratios to one
+  derivative evaluation (goal: seed by seed <= 6) and to Pinocchio's computeABADerivatives.
 
 Usage: python benchmarks/bench_plants.py [--no-pinocchio-cxx]
 """
@@ -44,7 +49,16 @@ def _compile_harness() -> Path:
     return exe
 
 
+def _compile_harness3() -> Path:
+    exe = WORK / "fmu_calls3"
+    src = ROOT / "benchmarks" / "fmu_calls3.c"
+    if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
+        subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
+    return exe
+
+
 def _time_fmu(exe: Path, fmu: Path) -> dict:
+    """The harness's figures for one FMU (FMI 2 or 3, by its model description)."""
     md = read_model_description(str(fmu))
     d = Path(extract(str(fmu)))
     try:
@@ -56,8 +70,12 @@ def _time_fmu(exe: Path, fmu: Path) -> dict:
                            + " ".join(str(v.valueReference) for v in state_vars) + "\n"
                            + " ".join(str(v.valueReference) for v in ders) + "\n"
                            + " ".join(str(v.valueReference) for v in inputs) + "\n")
-        lib = d / "binaries" / "linux64" / f"{md.modelExchange.modelIdentifier}.so"
-        out = subprocess.run([str(exe), str(lib), md.guid, (d / "resources").as_uri(), str(vr_file)],
+        ident = md.modelExchange.modelIdentifier
+        if md.fmiVersion.startswith("3"):  # resource path, not URI; the token is read as guid
+            lib, resources = d / "binaries" / "x86_64-linux" / f"{ident}.so", str(d / "resources") + "/"
+        else:
+            lib, resources = d / "binaries" / "linux64" / f"{ident}.so", (d / "resources").as_uri()
+        out = subprocess.run([str(exe), str(lib), md.guid, resources, str(vr_file)],
                              capture_output=True, text=True, check=True).stdout
         return json.loads(out)
     finally:
@@ -114,8 +132,22 @@ def _python_level(fmu: Path, model) -> dict:
     return {"fmu_derivatives_us": round(t_fmu, 3), "pinocchio_aba_us": round(t_pin, 3), "ratio": round(t_fmu / t_pin, 3)}
 
 
+def _jacobian_figures(t: dict, t_aba_der: float | None) -> dict:
+    """Issue 12's figures from one harness result of the rigid plant."""
+    der, jac, fd = t["derivatives_us"], t["jacobian_seed_by_seed_us"], t["finite_difference_jacobian_us"]
+    out = {"t_derivatives_us": der, "t_full_jacobian_seed_by_seed_us": jac,
+           "ratio_jacobian_over_derivatives": round(jac / der, 3),
+           "t_finite_difference_jacobian_us": fd,
+           "ratio_finite_differences_over_derivatives": round(fd / der, 3),
+           "ratio_finite_differences_over_jacobian": round(fd / jac, 3)}
+    if t_aba_der:
+        out["ratio_jacobian_over_pinocchio_aba_derivatives"] = round(jac / t_aba_der, 3)
+    return out
+
+
 def main() -> None:
     WORK.mkdir(parents=True, exist_ok=True)
+    rigid = "SphericalPendulumRobot"
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         paths = build_all(Path(tmp), force=True, names=list(PLANTS))
@@ -123,15 +155,21 @@ def main() -> None:
         fmus = {p.stem: WORK / p.name for p in paths}
         for p in paths:
             shutil.copy(p, fmus[p.stem])
+        (p3,) = build_all(Path(tmp) / "fmi3", force=True, names=[rigid], fmi_version=3)
+        fmu3 = WORK / "fmi3" / p3.name
+        fmu3.parent.mkdir(exist_ok=True)
+        shutil.copy(p3, fmu3)
     exe = _compile_harness()
     per_plant = {name: _time_fmu(exe, path) for name, path in fmus.items()}
+    fmi3_rigid = _time_fmu(_compile_harness3(), fmu3)
     from pinocchio_reference import build as build_pinocchio
 
     model, _ = build_pinocchio()
     model_bin = WORK / "sip_9dof.bin"
     model.saveToBinary(str(model_bin))
     result = {"build_all_plants_s": round(t_build, 1), "plants": per_plant}
-    rigid = per_plant["SphericalPendulumRobot"]
+    t_aba_der = None
+    rigid = per_plant[rigid]
     if "--no-pinocchio-cxx" not in sys.argv:
         t_aba, t_aba_der = _pinocchio_cxx(model_bin)
         result["pinocchio_aba_cxx_us"] = round(t_aba, 4)
@@ -139,12 +177,19 @@ def main() -> None:
         result["ratio_derivatives_vs_aba"] = round(rigid["derivatives_us"] / t_aba, 3)
         result["ratio_jacobian_vs_aba_derivatives"] = round(rigid["jacobian_seed_by_seed_us"] / t_aba_der, 3)
         result["pinocchio_aba_derivatives_over_aba"] = round(t_aba_der / t_aba, 3)
+        result["pinocchio_aba_derivatives_over_fmu_derivatives"] = round(t_aba_der / rigid["derivatives_us"], 3)
+    result["jacobian"] = {"plant": "SphericalPendulumRobot",
+                          "fmi2": _jacobian_figures(rigid, t_aba_der),
+                          "fmi3": _jacobian_figures(fmi3_rigid, t_aba_der),
+                          "pinocchio_aba_derivatives_cxx_us": t_aba_der and round(t_aba_der, 4),
+                          "goal": "ratio_jacobian_over_derivatives <= 6 in fmi2 and fmi3"}
     # one directional derivative right after a state change (so it includes the Jacobian)
     result["directional_over_derivatives"] = round(rigid["directional_derivative_us"] / rigid["derivatives_us"], 3)
     result["jacobian_seed_by_seed_over_derivatives"] = round(
         rigid["jacobian_seed_by_seed_us"] / rigid["derivatives_us"], 3)
     result["python_level"] = _python_level(fmus["SphericalPendulumRobot"], model)
     result["goals"] = {"ratio_derivatives_vs_aba": "<= 1.0", "jacobian_seed_by_seed_over_derivatives": "<= 6",
+                       "jacobian.fmi2/fmi3.ratio_jacobian_over_derivatives": "<= 6",
                        "build_all_plants_s": "< 120"}
     print(json.dumps(result, indent=2))
 

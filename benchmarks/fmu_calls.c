@@ -2,7 +2,9 @@
  * without any Python in the loop. Usage: fmu_calls <binary.so> <guid> <resource-uri> <vr-file>
  * vr-file: "nx nu" then nx state, nx derivative and nu input value references.
  * Prints one JSON object (microseconds per call; jacobian_seed_by_seed_us: per whole Jacobian,
- * one fmi2GetDirectionalDerivative per unit seed after each state change). */
+ * one fmi2GetDirectionalDerivative per unit seed after each state change;
+ * finite_difference_jacobian_us: the same Jacobian by forward differences, one extra
+ * fmi2GetDerivatives per state and input, for comparison). */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -32,7 +34,7 @@ int main(int argc, char **argv) {
     LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode) LOAD(fmi2EnterContinuousTimeMode) LOAD(fmi2SetContinuousStates)
     LOAD(fmi2GetDerivatives) LOAD(fmi2GetDirectionalDerivative) LOAD(fmi2FreeInstance) LOAD(fmi2DoStep)
-    LOAD(fmi2GetContinuousStates)
+    LOAD(fmi2GetContinuousStates) LOAD(fmi2SetReal)
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component me = fmi2Instantiate("me", fmi2ModelExchange, argv[2], argv[3], &cb, fmi2False, fmi2False);
     fmi2Component cs = fmi2Instantiate("cs", fmi2CoSimulation, argv[2], argv[3], &cb, fmi2False, fmi2False);
@@ -54,7 +56,8 @@ int main(int argc, char **argv) {
      * derivative and Jacobian timings see the same load. */
     enum { R = 10 };
     int N = 10000, ND = N / 4, J = N / 40;
-    double acc = 0, one = 1.0, t_der = 1e300, t_dir = 1e300, t_jac = 1e300, t0;
+    double acc = 0, one = 1.0, t_der = 1e300, t_dir = 1e300, t_jac = 1e300, t_fd = 1e300, t0;
+    double *u = calloc(nu + 1, sizeof(double));
     for (int r = 0; r < R; r++) {
         t0 = now_us();
         for (int k = 0; k < N; k++) { x[0] += 1e-12; fmi2SetContinuousStates(me, x, nx); fmi2GetDerivatives(me, dx, nx); acc += dx[nx - 1]; }
@@ -78,13 +81,39 @@ int main(int argc, char **argv) {
         }
         t = (now_us() - t0) / J;
         if (t < t_jac) t_jac = t;
+        /* forward differences: the derivatives at the state, then one evaluation per
+         * perturbed state and input (inputs start at 0) */
+        t0 = now_us();
+        for (int k = 0; k < J; k++) {
+            x[0] += 1e-12;
+            fmi2SetContinuousStates(me, x, nx);
+            fmi2GetDerivatives(me, dx, nx);
+            for (int j = 0; j < nx; j++) {
+                x[j] += 1e-7;
+                fmi2SetContinuousStates(me, x, nx);
+                fmi2GetDerivatives(me, dd, nx);
+                acc += dd[nx - 1] - dx[nx - 1];
+                x[j] -= 1e-7;
+            }
+            for (int j = 0; j < nu; j++) {
+                u[j] = 1e-7;
+                fmi2SetReal(me, &vr_known[nx + j], 1, &u[j]);
+                fmi2GetDerivatives(me, dd, nx);
+                acc += dd[nx - 1] - dx[nx - 1];
+                u[j] = 0.0;
+                fmi2SetReal(me, &vr_known[nx + j], 1, &u[j]);
+            }
+        }
+        t = (now_us() - t0) / J;
+        if (t < t_fd) t_fd = t;
     }
     int M = 2000;
     t0 = now_us();
     for (int k = 0; k < M; k++) fmi2DoStep(cs, k * 1e-3, 1e-3, fmi2True);
     double t_step = (now_us() - t0) / M;
     printf("{\"derivatives_us\": %.4f, \"directional_derivative_us\": %.4f, \"jacobian_seed_by_seed_us\": %.3f, "
-           "\"cs_step_1ms_us\": %.3f, \"checksum\": %g}\n", t_der, t_dir, t_jac, t_step, acc);
+           "\"finite_difference_jacobian_us\": %.3f, \"cs_step_1ms_us\": %.3f, \"checksum\": %g}\n",
+           t_der, t_dir, t_jac, t_fd, t_step, acc);
     fmi2FreeInstance(me); fmi2FreeInstance(cs);
     return 0;
 }
