@@ -1,7 +1,9 @@
 """fmi2GetDirectionalDerivative answered from a Jacobian computed once per state (issue 12, 4).
 
 The robot plants carry the analytic Jacobian of fmu_build/model/dynamics_derivatives.py; the
-FMU evaluates it when (t, x, u, p) changed and answers each seed as a matrix-vector product.
+FMU evaluates it once after x, u or p changed (every such change clears the cache, as it clears
+the derivatives' cache), keeps the rows of the last list of unknowns, and answers each seed from
+the Jacobian's columns.
 Checked against three independent references: CasADi's automatic Jacobian of the same
 equations, the forward-mode (jtimes) function the FMU used before, and central finite
 differences of fmi2GetDerivatives; and the cache must follow every change of x, u, p and FMU
@@ -172,4 +174,42 @@ def test_cache_follows_state_input_parameter_and_fmu_state(plants):
     p2 = p.copy(); p2[names.index("m[9]")] *= 2.0
     fmu.setReal([plant.vr["m[9]"]], [p2[names.index("m[9]")]])
     check(x0, u0, p2)
+    fmu.freeInstance()
+
+
+def test_unknown_lists_states_duplicates_and_a_rejected_list(plants):
+    """Any list of unknowns gives the rows of the current Jacobian: states as unknowns (their
+    derivative is the seed), a reversed list with duplicates, a list longer than the cache,
+    lists alternating; a list rejected in its middle leaves no stale cache behind."""
+    from fmpy.fmi1 import FMICallException
+
+    plant = plants["SphericalPendulumRobot"]
+    d = plant.defn
+    fmu = _instance(plant, FRICTION)
+    J = _casadi_jacobian(plant)
+    x, u = _state(plant, np.random.default_rng(9))
+    _set(fmu, plant, x, u)
+    ref = np.array(J(x, u, _p(plant, FRICTION)))
+    nx = d.x.numel()
+    ders = [plant.vr[f"der({v.name})"] for v in d.states]
+    states = plant.vrs(d.states)
+    knowns = states + plant.vrs(d.inputs)
+    rows_of = {vr: ("J", i) for i, vr in enumerate(ders + plant.vrs(d.outputs))}
+    rows_of.update({vr: ("x", i) for i, vr in enumerate(states)})
+
+    lists = [ders[::-1] + states[:3] + ders[:2],             # reversed, states, duplicates
+             (ders + plant.vrs(d.outputs)) * 10,              # longer than the cached list
+             [states[4], ders[12]]]
+    for unknowns in lists + lists[::-1]:
+        for k in (0, 4, 12, nx + 2, nx + 8):
+            got = fmu.getDirectionalDerivative(unknowns, [knowns[k]], [1.0])
+            exp = [ref[i, k] if kind == "J" else float(i == k) for kind, i in (rows_of[vr] for vr in unknowns)]
+            assert np.abs(np.array(got) - exp).max() <= 1e-12 * np.abs(ref).max()
+    bad = ders[:5] + [plant.vr["m[9]"]] + ders[5:]
+    with pytest.raises(FMICallException):
+        fmu.getDirectionalDerivative(bad, [knowns[3]], [1.0])
+    # the list cached before the rejected one (whose classification overwrote the rows)
+    got = fmu.getDirectionalDerivative(lists[0], [knowns[3]], [2.0])
+    exp = [2.0 * (ref[i, 3] if kind == "J" else float(i == 3)) for kind, i in (rows_of[vr] for vr in lists[0])]
+    assert np.abs(np.array(got) - exp).max() <= 1e-12 * np.abs(ref).max()
     fmu.freeInstance()
