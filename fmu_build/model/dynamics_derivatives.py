@@ -1,29 +1,32 @@
 """Analytic partial derivatives of the forward dynamics (2.43), for cheap exact Jacobians.
 
 CasADi's automatic differentiation of ``qdd = D(q)^-1 (tau - C qd - g + J_e^T F)`` goes through
-every Denavit-Hartenberg product of the world-frame kinematics and costs about 25 derivative
-evaluations for the 18 x 27 Jacobian of the rigid plant. Two facts make it much cheaper
-(the same ones Pinocchio's ``computeABADerivatives`` is built on, Carpentier and Mansard,
-"Analytical derivatives of rigid body dynamics algorithms", RSS 2018):
+every Denavit-Hartenberg product of the world-frame kinematics (90 k operations for the 18 x 27
+Jacobian of the rigid plant, about 145 derivative evaluations). Here instead (the approach of
+Pinocchio's ``computeABADerivatives``, Carpentier and Mansard, "Analytical derivatives of rigid
+body dynamics algorithms", RSS 2018):
 
 1. Differentiating ``ID(q, qd, qdd, F) = D qdd + C qd + g - J_e^T F`` (RNEA) at the solution
    ``qdd = FD(q, qd, tau, F)`` of ``ID = tau`` gives
 
        d qdd / d z = D^-1 (d tau / d z - d ID / d z |qdd fixed),   z in (q, qd, tau, F),
 
-   so only the inverse dynamics is differentiated, never the mass matrix or its factorization
-   (D^-1 is applied by the LDL^T factors the forward dynamics already uses).
-2. Joint i turns every body k >= i rigidly about its world axis (z_i, p_i), so the world-frame
-   kinematic quantities move by cross products: a direction v of such a body by z_i x v, a
-   point r by z_i x (r - p_i), a rotation R by [z_i]x R. ``d ID / d q_i`` is then one
-   forward-mode derivative of the RNEA with respect to its kinematic inputs along these
-   analytic tangents, instead of a derivative through the trigonometry of the chain.
+   so only the inverse dynamics is differentiated, never the mass matrix or its factorization;
+   D^-1 is formed once from the LDL^T factors (:func:`_ldl_inverse`).
+2. ``d ID / d q`` and ``d ID / d qd`` in closed form (:func:`rnea_derivatives`): one
+   world-frame spatial pass (velocities, accelerations, composite inertias, their rates,
+   momenta and forces) and one dot product per entry, using that joint j turns the bodies
+   k >= j rigidly and a rigid motion of everything leaves ID invariant. The same pass gives the
+   bias forces for qdd, and the composite inertia is shared with the mass matrix (2.35).
 
-Result for the rigid plant: 29 k operations instead of 90 k for CasADi's automatic Jacobian,
-exact to 2e-13 relative; the FMU's whole Jacobian requested seed by seed costs about 19 one
-fmi2GetDerivatives (1.8 Pinocchio computeABADerivatives) instead of about 145 before
-(``cosim bench plants``). Pinocchio's closed-form recursions (the paper's Algorithm 1) would be
-the next step towards the 6x goal of issue 12.
+Result for the rigid plant: 13.4 k operations (the Jacobian d(xdot; y)/d(x; u) with the tool
+position rows), exact to 1e-13 against CasADi's automatic Jacobian and to 1e-9 against
+Pinocchio's computeABADerivatives on its independent model (tests/model/test_dynamics_
+derivatives.py). The FMU's whole Jacobian requested seed by seed costs about 6.5 evaluations
+of fmi2GetDerivatives (0.75 of Pinocchio's computeABADerivatives in C++, a quarter of forward
+differences; ``cosim bench plants``, key ``jacobian``). The generated code (about 165 kB of
+machine code) no longer fits the instruction cache, so its time follows its size rather than
+its operation count.
 """
 
 from __future__ import annotations
