@@ -276,15 +276,16 @@ def rnea_derivatives(ch: _Chain, qdd, F3, pe, joints: list[dyn.Joint]) -> tuple[
     for m in range(n):
         sigma = _inertia_apply(Ic[m], S[m])
         rho = _add(_inertia_apply(Bc[m], S[m]), _scale(-1, _fx(S[m], Hc[m])))
-        # j <= i = m: the row vectors of S_m
-        for j in range(m + 1):
+        # j < i = m: the row vectors of S_m
+        for j in range(m):
             dq[m, j] = _dot(e[j], sigma) + _dot(psi[j], rho)
             dqd[m, j] = 2 * _dot(psi[j], sigma) + _dot(S[j], rho)
-        # j = m > i: one force vector per column
+        # j = m >= i: one force vector per column (on the diagonal S_m . S_m x* F_m = 0, so the
+        # two forms agree and this one is cheaper)
         Phi = _add(_inertia_apply(Ic[m], e[m]), _inertia_apply(Bc[m], psi[m]), _fx(psi[m], Hc[m]),
                    _fx(S[m], Fc[m]))
         Psi = _add(_scale(2, _add(_inertia_apply(Ic[m], psi[m]), _fx(S[m], Hc[m]))), rho)
-        for i in range(m):
+        for i in range(m + 1):
             dq[i, m] = _dot(S[i], Phi)
             dqd[i, m] = _dot(S[i], Psi)
     # external force: ID_i -= F . c_i, c_i = z_i x (pe - p_i); turning c_i about z_j (j <= i)
