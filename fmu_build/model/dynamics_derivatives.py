@@ -78,10 +78,6 @@ def _ldl_inverse(L: list, Dg: list) -> ca.SX:
     return M
 
 
-def _sym6(M) -> ca.SX:
-    return ca.vertcat(M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2])
-
-
 class _SymmetricJoint(dyn.Joint):
     """A joint whose world inertia R I R^T is formed entry by entry on the upper triangle and
     mirrored (the same numbers as :meth:`dynamics.Joint.inertia_world` up to rounding, a sixth

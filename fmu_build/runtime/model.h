@@ -48,7 +48,7 @@ typedef struct {
     unsigned long data_crc32; /* zlib CRC-32 of the value bytes: a table changed after the build is rejected */
     /* RT_CONTINUOUS (optional): jac(x,u,p)->J, the dense column-major (nx+ny) x (nx+nu)
      * Jacobian d(xdot; y)/d(x; u). When present, directional derivatives are answered from it,
-     * computed once per (t, x, u, p) (see rt_directional). */
+     * computed once after each change of x, u or p (see rt_directional_vr). */
     rt_function jac;
 } rt_model;
 
