@@ -71,7 +71,9 @@ GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "r
                       "rt_enter_initialization", "rt_check_set", "rt_set_value",
                       "rt_check_count", "rt_set_states", "rt_set_time", "rt_check_do_step",
                       "rt_fmu_state_get", "rt_fmu_state_usable", "rt_fmu_state_free",
-                      "rt_fmu_state_size", "rt_fmu_state_serialize", "rt_fmu_state_deserialize"}
+                      "rt_fmu_state_size", "rt_fmu_state_serialize", "rt_fmu_state_deserialize",
+                      # refuses a non-continuous model (fmi2.c stops before: no fwd function)
+                      "rt_directional_vr"}
 RENAMED_RT_SYMBOLS = {"rt_alloc_arrays", "rt_free_arrays", "rt_set_defaults", "rt_ensure_x0",
                       "rt_check_parameters", "rt_derivatives", "rt_outputs", "rt_get_real",
                       "rt_do_step", "rt_directional", "rt_state_read"}

@@ -1,36 +1,42 @@
 """Analytic partial derivatives of the forward dynamics (2.43), for cheap exact Jacobians.
 
 CasADi's automatic differentiation of ``qdd = D(q)^-1 (tau - C qd - g + J_e^T F)`` goes through
-every Denavit-Hartenberg product of the world-frame kinematics and costs about 25 derivative
-evaluations for the 18 x 27 Jacobian of the rigid plant. Two facts make it much cheaper
-(the same ones Pinocchio's ``computeABADerivatives`` is built on, Carpentier and Mansard,
-"Analytical derivatives of rigid body dynamics algorithms", RSS 2018):
+every Denavit-Hartenberg product of the world-frame kinematics (90 k operations for the 18 x 27
+Jacobian of the rigid plant, about 145 derivative evaluations). Here instead (the approach of
+Pinocchio's ``computeABADerivatives``, Carpentier and Mansard, "Analytical derivatives of rigid
+body dynamics algorithms", RSS 2018):
 
 1. Differentiating ``ID(q, qd, qdd, F) = D qdd + C qd + g - J_e^T F`` (RNEA) at the solution
    ``qdd = FD(q, qd, tau, F)`` of ``ID = tau`` gives
 
        d qdd / d z = D^-1 (d tau / d z - d ID / d z |qdd fixed),   z in (q, qd, tau, F),
 
-   so only the inverse dynamics is differentiated, never the mass matrix or its factorization
-   (D^-1 is applied by the LDL^T factors the forward dynamics already uses).
-2. Joint i turns every body k >= i rigidly about its world axis (z_i, p_i), so the world-frame
-   kinematic quantities move by cross products: a direction v of such a body by z_i x v, a
-   point r by z_i x (r - p_i), a rotation R by [z_i]x R. ``d ID / d q_i`` is then one
-   forward-mode derivative of the RNEA with respect to its kinematic inputs along these
-   analytic tangents, instead of a derivative through the trigonometry of the chain.
+   so only the inverse dynamics is differentiated, never the mass matrix or its factorization;
+   D^-1 is formed once from the LDL^T factors (:func:`_ldl_inverse`).
+2. ``d ID / d q`` and ``d ID / d qd`` in closed form (:func:`rnea_derivatives`): one
+   world-frame spatial pass (velocities, accelerations, composite inertias, their rates,
+   momenta and forces) and one dot product per entry, using that joint j turns the bodies
+   k >= j rigidly and a rigid motion of everything leaves ID invariant. The same pass gives the
+   bias forces for qdd, and the composite inertia is shared with the mass matrix (2.35).
 
-Result for the rigid plant: 29 k operations instead of 90 k for CasADi's automatic Jacobian,
-exact to 2e-13 relative; the FMU's whole Jacobian requested seed by seed costs about 19 one
-fmi2GetDerivatives (1.8 Pinocchio computeABADerivatives) instead of about 145 before
-(``cosim bench plants``). Pinocchio's closed-form recursions (the paper's Algorithm 1) would be
-the next step towards the 6x goal of issue 12.
+Result for the rigid plant: 13.4 k operations (the Jacobian d(xdot; y)/d(x; u) with the tool
+position rows), exact to 1e-13 against CasADi's automatic Jacobian and to 1e-9 against
+Pinocchio's computeABADerivatives on its independent model (tests/model/test_dynamics_
+derivatives.py). The FMU's whole Jacobian requested seed by seed costs about 6.5 evaluations
+of fmi2GetDerivatives (0.75 of Pinocchio's computeABADerivatives in C++, a quarter of forward
+differences; ``cosim bench plants``, key ``jacobian``). The generated code (about 165 kB of
+machine code) no longer fits the instruction cache, so its time follows its size rather than
+its operation count.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 
 from . import dynamics as dyn
+from . import kinematics as kin
 from . import system
 from .parameters import Params
 
@@ -53,70 +59,240 @@ def _ldl_solve(L: list, Dg: list, B: ca.SX) -> ca.SX:
     return ca.horzcat(*cols)
 
 
-class _WorldJoint(dyn.Joint):
-    """A joint whose body is given by its world-frame centre of mass and inertia."""
+def _ldl_inverse(L: list, Dg: list) -> ca.SX:
+    """(L diag(Dg) L^T)^-1 = L^-T diag(Dg)^-1 L^-1, each entry of the upper half computed once
+    (about 600 operations for 9 x 9, a third less than solving for the identity's columns)."""
+    n = len(Dg)
+    X = [[None] * n for _ in range(n)]  # X = L^-1, unit lower triangular
+    for k in range(n):
+        X[k][k] = ca.SX(1)
+        for i in range(k + 1, n):
+            X[i][k] = -sum((L[i][m] * X[m][k] for m in range(k, i)), ca.SX(0))
+    inv = [1 / d for d in Dg]
+    M = ca.SX(n, n)
+    for b in range(n):
+        Y = [X[k][b] * inv[k] for k in range(b, n)]
+        for a in range(b + 1):
+            M[a, b] = sum((X[k][a] * Y[k - b] for k in range(b, n)), ca.SX(0))
+            M[b, a] = M[a, b]
+    return M
 
-    def __init__(self, kind, axis, point, c, I_world, m):
-        super().__init__(kind, axis, point, None, None, m)
-        self._c, self._I = c, I_world
 
-    def com_world(self) -> ca.SX:
-        return self._c
+class _SymmetricJoint(dyn.Joint):
+    """A joint whose world inertia R I R^T is formed entry by entry on the upper triangle and
+    mirrored (the same numbers as :meth:`dynamics.Joint.inertia_world` up to rounding, a sixth
+    fewer operations)."""
 
     def inertia_world(self) -> ca.SX:
-        return self._I
+        R = self.R
+        RI = R @ ca.SX(ca.vertcat(*[ca.horzcat(*row) for row in self.inertia]))
+        W = [[None] * 3 for _ in range(3)]
+        for a in range(3):
+            for b in range(a, 3):
+                W[a][b] = W[b][a] = RI[a, 0] * R[b, 0] + RI[a, 1] * R[b, 1] + RI[a, 2] * R[b, 2]
+        return ca.vertcat(*[ca.horzcat(*row) for row in W])
 
 
-def _sym_inertia(name: str) -> tuple[ca.SX, ca.SX]:
-    """A symmetric 3x3 symbol matrix and its 6 free entries (xx yy zz xy xz yz)."""
-    e = ca.SX.sym(name, 6)
-    M = ca.vertcat(ca.horzcat(e[0], e[3], e[4]), ca.horzcat(e[3], e[1], e[5]), ca.horzcat(e[4], e[5], e[2]))
-    return M, e
-
-
-def _sym6(M) -> ca.SX:
-    return ca.vertcat(M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2])
+def _joints(q, P: Params) -> list[dyn.Joint]:
+    return [_SymmetricJoint(j.kind, j.axis, j.point, j.R, j.origin, j.m, j.com, j.inertia)
+            for j in system.joints(q, P)]
 
 
 def _cross_matrix(w) -> ca.SX:
     return ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
 
 
-def _symbolic_joints(joints: list[dyn.Joint]) -> tuple[list[dyn.Joint], ca.SX, ca.SX, list]:
-    """Copies of the joints whose axis, point, world centre of mass and world inertia are fresh
-    symbols; returns the copies, the stacked symbols, the stacked actual expressions (same
-    order) and the actual (axis, point, c, I_world) per joint."""
-    out, syms, vals, actual = [], [], [], []
-    for k, j in enumerate(joints):
-        a, pt, c = ca.SX.sym(f"a{k}", 3), ca.SX.sym(f"p{k}", 3), ca.SX.sym(f"c{k}", 3)
-        I, e = _sym_inertia(f"I{k}")
-        out.append(_WorldJoint(j.kind, a, pt, c, I, j.m))
-        syms += [a, pt, c, e]
-        cw, Iw = j.com_world(), j.inertia_world()
-        vals += [j.axis, j.point, cw, _sym6(Iw)]
-        actual.append((j.axis, j.point, cw, Iw))
-    return out, ca.vertcat(*syms), ca.vertcat(*vals), actual
+# ------------------------------------------------------------------ spatial algebra (world frame)
+# Motion vectors m = (w, v): angular velocity and the velocity of the body point at the world
+# origin; force vectors f = (n, f): moment about the origin and force; m . f = w.n + v.f.
+# Joint k's unit motion S_k = (z_k, p_k x z_k) (revolute). Featherstone's notation.
 
 
-def _tangents(actual: list, pe) -> ca.SX:
-    """d(kinematic inputs, rod end) / d q_i for i = 0..8, one column each (fact 2 above):
-    a vector v turns into z_i x v, a point r into z_i x (r - p_i), an inertia I into
-    [z_i]x I - I [z_i]x."""
-    cols = []
-    for i in range(len(actual)):
-        zi, pi = actual[i][0], actual[i][1]
-        Z = _cross_matrix(zi)
-        rows = []
-        for k, (a, pt, c, Iw) in enumerate(actual):
-            moves_joint = k > i        # joint k sits on body k-1
-            moves_body = k >= i
-            rows += [ca.cross(zi, a) if moves_joint else ca.SX.zeros(3),
-                     ca.cross(zi, pt - pi) if moves_joint else ca.SX.zeros(3),
-                     ca.cross(zi, c - pi) if moves_body else ca.SX.zeros(3),
-                     _sym6(Z @ Iw - Iw @ Z) if moves_body else ca.SX.zeros(6)]
-        rows.append(ca.cross(zi, pe - pi))
-        cols.append(ca.vertcat(*rows))
-    return ca.horzcat(*cols)
+def _mx(a, b):
+    """Motion cross product a x b."""
+    return (ca.cross(a[0], b[0]), ca.cross(a[0], b[1]) + ca.cross(a[1], b[0]))
+
+
+def _fx(a, f):
+    """Force cross product a x* f."""
+    return (ca.cross(a[0], f[0]) + ca.cross(a[1], f[1]), ca.cross(a[0], f[1]))
+
+
+def _add(*vs):
+    return (sum((v[0] for v in vs[1:]), vs[0][0]), sum((v[1] for v in vs[1:]), vs[0][1]))
+
+
+def _scale(s, a):
+    return (s * a[0], s * a[1])
+
+
+def _dot(a, b):
+    return ca.dot(a[0], b[0]) + ca.dot(a[1], b[1])
+
+
+def _parallel_axis(m, c):
+    """m (|c|^2 1 - c c^T): the shift of a body's inertia from its centre of mass to the origin,
+    written as in dynamics.composite_mass_matrix."""
+    return m * (ca.dot(c, c) * ca.SX.eye(3) - c @ c.T)
+
+
+def _inertia_apply(I, m):
+    """A spatial inertia (I_O, h, M) about the origin (3x3 rotational inertia about the
+    origin, first moment M c, mass) applied to a motion: (I_O w + h x v, M v + w x h), the
+    expressions of :func:`dynamics.composite_mass_matrix` (so that the generated code shares
+    them)."""
+    I_O, h, M = I
+    return (I_O @ m[0] + ca.cross(h, m[1]), M * m[1] + ca.cross(m[0], h))
+
+
+def _inertia_rate(I, vel):
+    """d/dt of the spatial inertia (I_O, h, M) of a body moving with the spatial velocity
+    vel = (w, v) (= vel x* I - I vel x): (dI_O, dh, 0) with dh = M v + w x h and
+    dI_O = [w]x I_O - I_O [w]x + 2 (h.v) 1 - v h^T - h v^T (symmetric, built from 6 entries)."""
+    I_O, h, M = I
+    w, v = vel
+    C = _cross_matrix(w) @ I_O
+    hv = ca.dot(h, v)
+    d = [[None] * 3 for _ in range(3)]
+    for r in range(3):
+        for c in range(r, 3):
+            # [w]x I_O - I_O [w]x = C + C^T, as I_O [w]x = -([w]x I_O)^T for a symmetric I_O
+            d[r][c] = C[r, c] + C[c, r] - v[r] * h[c] - h[r] * v[c] + (2 * hv if r == c else 0)
+            d[c][r] = d[r][c]
+    return (ca.vertcat(*[ca.horzcat(*row) for row in d]), M * v + ca.cross(w, h), 0)
+
+
+def _inertia_add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@dataclass
+class _Chain:
+    """The velocity-dependent part of the RNEA in spatial form (world frame), shared by the bias
+    forces and their derivatives: per body k its joint's unit motion S_k, velocity v_k,
+    acceleration at zero joint acceleration a0_k (gravity as an upward base acceleration),
+    psi_k = v_{k-1} x S_k (the rate of S_k), spatial inertia (I_O, h, M), momentum I_k v_k and
+    force f0_k = I_k a0_k + v_k x* I_k v_k."""
+
+    S: list
+    psi: list
+    vel: list
+    acc0: list
+    ins: list
+    mom: list
+    f0: list
+    base_acc: tuple
+
+    @staticmethod
+    def of(joints: list[dyn.Joint], qd, g) -> "_Chain":
+        v_prev = (ca.SX.zeros(3), ca.SX.zeros(3))
+        a_prev = (ca.SX.zeros(3), ca.vertcat(0, 0, g))
+        ch = _Chain([], [], [], [], [], [], [], a_prev)
+        for k, j in enumerate(joints):
+            if j.kind != "R":
+                raise ValueError("rnea_derivatives: revolute joints only")
+            s = (j.axis, ca.cross(j.point, j.axis))
+            psi = _mx(v_prev, s)  # = v_k x S_k, the rate of S_k
+            v = _add(v_prev, _scale(qd[k], s))
+            a = _add(a_prev, _scale(qd[k], psi))
+            c = j.com_world()
+            I = (j.inertia_world() + _parallel_axis(j.m, c), j.m * c, j.m)
+            h = _inertia_apply(I, v)
+            ch.S.append(s); ch.psi.append(psi); ch.vel.append(v); ch.acc0.append(a); ch.ins.append(I); ch.mom.append(h)
+            ch.f0.append(_add(_inertia_apply(I, a), _fx(v, h)))
+            v_prev, a_prev = v, a
+        return ch
+
+    def bias(self) -> ca.SX:
+        """C qd + g of (2.43): the RNEA at zero joint acceleration, ID_i = S_i . sum_k>=i f0_k."""
+        n = len(self.S)
+        out, F = [None] * n, None
+        for k in reversed(range(n)):
+            F = self.f0[k] if F is None else _add(F, self.f0[k])
+            out[k] = _dot(self.S[k], F)
+        return ca.vertcat(*out)
+
+
+def rnea_derivatives(ch: _Chain, qdd, F3, pe, joints: list[dyn.Joint]) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Closed-form partial derivatives of the inverse dynamics ``ID = D qdd + C qd + g - J_e^T F``
+    (the RNEA of :func:`dynamics.rnea`, revolute joints in a serial chain, the force ``F3`` on
+    the last body at the world point ``pe``) at the joint acceleration ``qdd``:
+    ``(d ID / d q, d ID / d qd, d ID / d F3)``.
+
+    Derivation (world frame, spatial vectors about the origin): joint j turns the bodies
+    k >= j rigidly about S_j, and a rigid motion of everything leaves each ID_i invariant; so
+    d/dq_j equals minus the effect of turning what does not move: the velocity v_{j-1} and
+    acceleration a_{j-1} (gravity included) of body j-1 and the world-fixed force. With
+    psi_j = v_{j-1} x S_j, e_j = v_{j-1} x psi_j - S_j x a_{j-1} and, for the subtree m,
+    composite inertia I^C_m, its rate B_m (sum of v_k x* I_k - I_k v_k x), momentum H_m
+    and transmitted force F_m:
+
+        d ID_i / d q_j  = S_i . (I^C_m e_j + B_m psi_j + psi_j x* H_m) + [j > i] S_i . (S_j x* F_j)
+        d ID_i / d qd_j = S_i . (2 I^C_m psi_j + B_m S_j + S_j x* H_m),          m = max(i, j),
+
+    the world-frame form of Carpentier and Mansard's RNEA derivatives (RSS 2018). For j <= i
+    the dot products are taken with S_i's row vectors sigma_i = I^C_i S_i and
+    rho_i = B_i S_i - S_i x* H_i, once per row. The external force: ID_i has
+    -F . (z_i x (pe - p_i)), whose q_j derivative turns z_i x (pe - p_i) about z_j."""
+    S, vel, ins = ch.S, ch.vel, ch.ins
+    n = len(S)
+    # accelerations a_k = a0_k + A_k with A_k = sum_{l<=k} S_l qdd_l; forces f_k = f0_k + I_k A_k
+    acc, frc, A = [], [], None
+    for k in range(n):
+        sa = _scale(qdd[k], S[k])
+        A = sa if A is None else _add(A, sa)
+        acc.append(_add(ch.acc0[k], A))
+        frc.append(_add(ch.f0[k], _inertia_apply(ins[k], A)))
+    # backward pass: composites of the subtree k..n-1; the composite inertia summed exactly as
+    # dynamics.composite_mass_matrix does, so that it and I^C_k S_k are shared with D
+    Ic, Bc, Hc, Fc = [None] * n, [None] * n, [None] * n, [None] * n
+    M, hC, I_OC = ca.SX(0), ca.SX.zeros(3), ca.SX.zeros(3, 3)
+    for k in reversed(range(n)):
+        j = joints[k]
+        c = j.com_world()
+        M = M + j.m
+        hC = hC + j.m * c
+        I_OC = I_OC + j.inertia_world() + _parallel_axis(j.m, c)
+        Ic[k] = (I_OC, hC, M)
+        B, h, f = _inertia_rate(ins[k], vel[k]), ch.mom[k], frc[k]
+        if k == n - 1:
+            Bc[k], Hc[k], Fc[k] = B, h, f
+        else:
+            Bc[k], Hc[k], Fc[k] = _inertia_add(Bc[k + 1], B), _add(Hc[k + 1], h), _add(Fc[k + 1], f)
+    dq = ca.SX.zeros(n, n)
+    dqd = ca.SX.zeros(n, n)
+    psi, e = [], []
+    for j in range(n):
+        # body j-1's velocity and acceleration; the base is at rest, accelerated upwards by g
+        vp = vel[j - 1] if j else (ca.SX.zeros(3), ca.SX.zeros(3))
+        ap = acc[j - 1] if j else ch.base_acc
+        ps = ch.psi[j]
+        psi.append(ps)
+        e.append(_add(_mx(vp, ps), _scale(-1, _mx(S[j], ap))))
+    for m in range(n):
+        sigma = _inertia_apply(Ic[m], S[m])
+        rho = _add(_inertia_apply(Bc[m], S[m]), _scale(-1, _fx(S[m], Hc[m])))
+        # j < i = m: the row vectors of S_m
+        for j in range(m):
+            dq[m, j] = _dot(e[j], sigma) + _dot(psi[j], rho)
+            dqd[m, j] = 2 * _dot(psi[j], sigma) + _dot(S[j], rho)
+        # j = m >= i: one force vector per column (on the diagonal S_m . S_m x* F_m = 0, so the
+        # two forms agree and this one is cheaper)
+        Phi = _add(_inertia_apply(Ic[m], e[m]), _inertia_apply(Bc[m], psi[m]), _fx(psi[m], Hc[m]),
+                   _fx(S[m], Fc[m]))
+        Psi = _add(_scale(2, _add(_inertia_apply(Ic[m], psi[m]), _fx(S[m], Hc[m]))), rho)
+        for i in range(m + 1):
+            dq[i, m] = _dot(S[i], Phi)
+            dqd[i, m] = _dot(S[i], Psi)
+    # external force: ID_i -= F . c_i, c_i = z_i x (pe - p_i); turning c_i about z_j (j <= i)
+    # or pe about z_j (j > i) gives F . (z_min x c_max) = c_max . (F x z_min), symmetric in i, j
+    cols = [ca.cross(j.axis, pe - j.point) for j in joints]
+    gs = [ca.cross(F3, j.axis) for j in joints]
+    for i in range(n):
+        for jj in range(n):
+            dq[i, jj] = dq[i, jj] - ca.dot(cols[max(i, jj)], gs[min(i, jj)])
+    dF = -ca.horzcat(*cols).T
+    return dq, dqd, dF
 
 
 def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
@@ -128,14 +304,17 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
     ``rotor_inertia``: optional constant diagonal (7 entries, joints 1..7) added to the mass
     matrix, as in the quasi-static model (4.28) (:mod:`.singular_perturbation`); being
     constant, it changes only the matrix that is inverted, not d ID / d(q, qd)."""
-    js = system.joints(q, P)
+    js = _joints(q, P)
     M = dyn.composite_mass_matrix(js)
     if rotor_inertia is not None:
         M = M + ca.diag(ca.vertcat(*rotor_inertia, 0, 0))
     L, Dg = dyn.ldl_factors(M)
     pe = system.rod_end_position(q, P)
-    F = ca.SX.sym("F", 2)
-    rhs = ca.vertcat(*[tau9[i] for i in range(N_Q)]) - dyn.rnea(js, qd, ca.SX.zeros(N_Q), P.g, (system.external_force(F_ext), pe))
+    F3 = system.external_force(F_ext)
+    ch = _Chain.of(js, qd, P.g)
+    # tau - (C qd + g - J_e^T F): the bias forces of the same spatial pass the derivatives use
+    rhs = (ca.vertcat(*[tau9[i] for i in range(N_Q)]) - ch.bias()
+           + ca.vertcat(*[ca.dot(F3, ca.cross(j.axis, pe - j.point)) for j in js]))
     dfric = ca.SX.zeros(N_Q, N_Q)
     if friction:
         fr = system.friction_torque(qd, P)
@@ -143,23 +322,12 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         dfric = ca.jacobian(fr, qd)
     qdd = _ldl_solve(L, Dg, rhs)
 
-    # the inverse dynamics on symbolic kinematics, differentiated, then evaluated at the state
-    sj, ksym, kval, actual = _symbolic_joints(js)
-    pe_s, qd_s, qdd_s = ca.SX.sym("pe", 3), ca.SX.sym("qd", N_Q), ca.SX.sym("qdd", N_Q)
-    ID = dyn.rnea(sj, qd_s, qdd_s, P.g, (system.external_force(F), pe_s))
-    kin_s = ca.vertcat(ksym, pe_s)
-    kin = ca.vertcat(kval, pe)
-    tangents = _tangents(actual, pe)
-    T = ca.SX.sym("T", tangents.sparsity())  # structural zeros: joint i moves bodies >= i only
-    seeds = ca.diagcat(T, ca.SX.eye(N_Q))
-    dID = ca.jtimes(ID, ca.vertcat(kin_s, qd_s), seeds)
-    dq, dqd, dF = ca.substitute(
-        [dID[:, :N_Q], dID[:, N_Q:], ca.jacobian(ID, F)],
-        [kin_s, T, qd_s, qdd_s, F],
-        [ca.densify(kin), tangents, qd, qdd, ca.vertcat(F_ext[0], F_ext[1])])
-    rhs_d = ca.horzcat(-dq, dfric - dqd, ca.SX.eye(N_Q), -dF)
-    sol = _ldl_solve(L, Dg, rhs_d)
-    return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], sol[:, 2 * N_Q:3 * N_Q], sol[:, 3 * N_Q:]
+    dq, dqd, dF = rnea_derivatives(ch, qdd, F3, pe, js)
+    dF = dF[:, :2]
+    Minv = _ldl_inverse(L, Dg)
+    # the signs folded into one negated D^-1 (dfric is diagonal)
+    sol = (-Minv) @ ca.horzcat(dq, dqd - ca.diag(ca.diag(dfric)), dF)
+    return qdd, sol[:, :N_Q], sol[:, N_Q:2 * N_Q], Minv, sol[:, 2 * N_Q:]
 
 
 def acceleration_jacobian(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params, z: ca.SX,
@@ -174,9 +342,22 @@ def acceleration_jacobian(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params, z: ca.SX,
             + AF @ ca.jacobian(F, z))
 
 
-def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.SX) -> ca.SX:
+def tool_position_jacobian(q: ca.SX, P: Params, z: ca.SX) -> ca.SX:
+    """d r / d z of the tool position r = p_0^t (the plants' output) for any z that q depends
+    on: the linear part of the tool Jacobian (2.29), column i = z_{i-1} x (r - p_{i-1}) over
+    the joint axes the dynamics already has (a tenth of the operations of differentiating the
+    Denavit-Hartenberg chain)."""
+    r = kin.tool_position(q, P.d)
+    js = system.joints(q, P)
+    Jv = ca.horzcat(*[ca.cross(js[i].axis, r - js[i].point) for i in range(7)], ca.SX.zeros(3, N_Q - 7))
+    return Jv @ ca.jacobian(ca.vertcat(*[q[i] for i in range(N_Q)]), z)
+
+
+def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.SX,
+                   J_y: ca.SX | None = None) -> ca.SX:
     """d(xdot; y) / d z with the rows ``qdd_rows`` of xdot (the joint accelerations) taken from
-    ``J_qdd`` and every other row from CasADi's automatic Jacobian (they are cheap)."""
+    ``J_qdd``, the output rows from ``J_y`` if given (e.g. :func:`tool_position_jacobian`) and
+    every other row from CasADi's automatic Jacobian (they are cheap)."""
     rows = []
     n = xdot.numel()
     start, stop = qdd_rows.start, qdd_rows.stop
@@ -186,5 +367,5 @@ def state_jacobian(xdot: ca.SX, y: ca.SX, z: ca.SX, qdd_rows: slice, J_qdd: ca.S
     if stop < n:
         rows.append(ca.jacobian(xdot[stop:], z))
     if y.numel():
-        rows.append(ca.jacobian(y, z))
+        rows.append(J_y if J_y is not None else ca.jacobian(y, z))
     return ca.vertcat(*rows)

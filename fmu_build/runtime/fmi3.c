@@ -22,6 +22,9 @@ typedef struct {
     rt_instance S; /* first, so that rt_instance* and Fmi3Instance* convert */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logMessage;
+    /* element value references of the last directional derivative's knowns and unknowns */
+    unsigned *dd_knowns, *dd_unknowns;
+    size_t dd_knowns_cap, dd_unknowns_cap;
 } Fmi3Instance;
 
 /* ---------------------------------------------------------------- callbacks */
@@ -124,6 +127,24 @@ static fmi3Status count_values(rt_instance* S, const char* f, const fmi3ValueRef
         return ERR(S, "%s: %s = %lu, but the %lu value references have %lu values (array "
                    "variables count all their elements)", f, what, (unsigned long)nValues,
                    (unsigned long)nvr, (unsigned long)total);
+    return fmi3OK;
+}
+
+/* The core (element) value references of the FMI 3 variables vr[0..nvr-1] (checked by
+ * count_values to have n_elements in all) into *buf, grown on demand. */
+static fmi3Status expand_elements(Fmi3Instance* I, const char* f, const fmi3ValueReference vr[],
+                                  size_t nvr, size_t n_elements, unsigned** buf, size_t* cap) {
+    size_t k, j, pos = 0;
+    if (n_elements > *cap) {
+        unsigned* grown = (unsigned*)realloc(*buf, n_elements * sizeof *grown);
+        if (!grown) return ERR(&I->S, "%s: out of memory", f);
+        *buf = grown;
+        *cap = n_elements;
+    }
+    for (k = 0; k < nvr; k++) {
+        const rt_fmi3_variable* v = variable3(vr[k]);
+        for (j = 0; j < v->n; j++) (*buf)[pos++] = rt_fmi3_elements[v->offset + j];
+    }
     return fmi3OK;
 }
 
@@ -294,6 +315,8 @@ void fmi3FreeInstance(fmi3Instance instance) {
     Fmi3Instance* I = (Fmi3Instance*)instance;
     if (!I) return;
     rt_free_arrays(&I->S);
+    free(I->dd_knowns);
+    free(I->dd_unknowns);
     free(I->S.name);
     free(I);
 }
@@ -557,8 +580,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
     const char* F = "fmi3GetDirectionalDerivative";
-    size_t k, j, pos;
-    int i;
+    Fmi3Instance* I = (Fmi3Instance*)instance;
     BEGIN(fmi3GetDirectionalDerivative, M_READABLE, RT_ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
     /* array variables count all their elements in nSeed and nSensitivity */
@@ -568,45 +590,15 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
     if (nSensitivity == 0) return fmi3OK;
     NOT_NULL(sensitivity, F)
     if (nSeed > 0) NOT_NULL(seed, F)
-    for (i = 0; i < S->m->nx; i++) S->dx[i] = 0.0;
-    for (i = 0; i < S->m->nu; i++) S->du[i] = 0.0;
-    for (k = 0, pos = 0; k < nKnowns; k++) {
-        const rt_fmi3_variable* v = variable3(knowns[k]);
-        for (j = 0; j < v->n; j++, pos++) {
-            unsigned e = rt_fmi3_elements[v->offset + j];
-            rt_var_kind kind = rt_classify(S->m, e, &i);
-            if (!isfinite(seed[pos]))
-                return ERR(S, "%s: seed %g for %s is not finite", F, seed[pos],
-                           rt_var_name(S->m, e));
-            if (kind == V_X) S->dx[i] += seed[pos];
-            else if (kind == V_U) S->du[i] += seed[pos];
-            else
-                return ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
-                           rt_var_name(S->m, e), (unsigned)knowns[k]);
-        }
-    }
-    for (k = 0; k < nUnknowns; k++) {
-        const rt_fmi3_variable* v = variable3(unknowns[k]);
-        for (j = 0; j < v->n; j++) {
-            unsigned e = rt_fmi3_elements[v->offset + j];
-            rt_var_kind kind = rt_classify(S->m, e, &i);
-            if (kind != V_DX && kind != V_Y && kind != V_X)
-                return ERR(S, "%s: unknown %s (vr %u) must be a derivative or an output", F,
-                           rt_var_name(S->m, e), (unsigned)unknowns[k]);
-        }
-    }
-    if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return fail(S);
-    for (k = 0, pos = 0; k < nUnknowns; k++) {
-        const rt_fmi3_variable* v = variable3(unknowns[k]);
-        for (j = 0; j < v->n; j++, pos++) {
-            unsigned e = rt_fmi3_elements[v->offset + j];
-            rt_var_kind kind = rt_classify(S->m, e, &i);
-            sensitivity[pos] = kind == V_DX ? S->ddx[i] : kind == V_Y ? S->ddy[i] : S->dx[i];
-            if (!isfinite(sensitivity[pos]))
-                return ERR(S, "%s: the derivative of %s is not finite (value = %g)", F,
-                           rt_var_name(S->m, e), sensitivity[pos]);
-        }
-    }
+    /* the core answers element by element: the arrays' elements in row-major order, into
+     * buffers of the instance (kept between calls, so seed-by-seed calls allocate nothing) */
+    if (expand_elements(I, F, knowns, nKnowns, nSeed, &I->dd_knowns, &I->dd_knowns_cap) != fmi3OK ||
+        expand_elements(I, F, unknowns, nUnknowns, nSensitivity, &I->dd_unknowns,
+                        &I->dd_unknowns_cap) != fmi3OK)
+        return fmi3Error;
+    if (rt_directional_vr(S, F, I->dd_unknowns, nSensitivity, I->dd_knowns, nSeed, seed,
+                          sensitivity) != RT_OK)
+        return fail(S);
     return fmi3OK;
 }
 
