@@ -9,7 +9,7 @@ started from the project folder, best (``*_s``) and median (``*_median_s``) of `
   ``plots_s`` is what the plots add;
 - ``loop_s``: the simulation loop's own time, from the ``metrics.json`` of those same runs
   (``loop_seconds``), and ``loop_share`` = loop_s / no_change_run_s;
-- ``up_to_date_check_s``: :func:`fmu_build.build.build_report` of the scenario's FMUs when
+- ``up_to_date_check_s``: :func:`fmu_catalog.build.build_report` of the scenario's FMUs when
   nothing changed, timed inside a fresh process (imports of the check included, interpreter
   start not); ``cosim_build_no_change_s``: the whole ``cosim build --quiet`` command;
 - ``python_startup_s``: ``python -c pass``, the floor of any command;
@@ -45,7 +45,7 @@ CHECK = """
 import sys, time
 t0 = time.perf_counter()
 from pathlib import Path
-from fmu_build.build import build_report
+from fmu_catalog.build import build_report
 lines = build_report(Path("build/fmus"), names=sys.argv[1].split(","))
 dt = time.perf_counter() - t0
 assert all(l.status == "up to date" and not l.reason for l in lines), [str(l) for l in lines]

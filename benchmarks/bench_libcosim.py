@@ -15,7 +15,7 @@ and is left out, as our loop time leaves out initialization) and
 ``libcosim_over_ours_jacobi``. Best of ``--repeat`` runs. libcosim steps the FMUs of one
 step in parallel on its worker threads (``cpu_count`` says how many cores there are).
 
-The real FMUs come from ``fmu_build.build.build_all`` into ``--fmu-dir`` (default
+The real FMUs come from ``fmu_catalog.build.build_all`` into ``--fmu-dir`` (default
 build/fmus; a no-op when they are current). libcosim's console log goes to stderr.
 
 Usage: ``python benchmarks/bench_libcosim.py [--repeat 3] [--fmus 6] [--chain-steps 20000]
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
 
     from cosim.interop import TVLQR_LOOP_FMUS, libcosim_version, tvlqr_loop_scenario
     from cosim.scenario import parse_scenario, resolve
-    from fmu_build.build import build_all
+    from fmu_catalog.build import build_all
 
     out: dict = {"benchmark": "libcosim_vs_master", "step_size_s": 1e-3}
     with c_stdout_to_stderr():

@@ -205,7 +205,7 @@ def scenario_figures(name: str, fmu_dir: Path, repeat: int) -> dict:
     from cosim.master import Master
     from cosim.scenario import load_scenario, resolve
 
-    from fmu_build.build import build_all
+    from fmu_catalog.build import build_all
 
     build_all(fmu_dir)
     sc = resolve(load_scenario(name), fmu_dir=fmu_dir)

@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT / "tests" / "model"))
 
 from fmpy import extract, read_model_description  # noqa: E402
 
-from fmu_build.build import build_all  # noqa: E402
-from fmu_build.plants import PLANTS  # noqa: E402
+from fmu_catalog.build import build_all  # noqa: E402
+from sip_plants.plants import PLANTS  # noqa: E402
 
 WORK = ROOT / "build" / "bench"
 

@@ -41,7 +41,7 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
 def project_fmus_needed(scenario, fmu_dir: str | None = None) -> list[str]:
     """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus, in
     its order: an FMU file given by another path, or not one of the project's, needs no build."""
-    from fmu_build.build import FMU_NAMES
+    from fmu_catalog.build import FMU_NAMES
 
     base = Path(fmu_dir if fmu_dir is not None else scenario.fmu_dir)
     project = PROJECT_FMU_DIR.resolve()
@@ -262,7 +262,7 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
         print(f"{prog}: --from modelica builds FMI 2.0 FMUs only; drop --fmi 3", file=sys.stderr)
         return 2
     if source == "modelica":
-        from fmu_build.from_modelica import build_from_modelica
+        from sip_plants.from_modelica import build_from_modelica
 
         out = out or "build/fmus-modelica"
         try:
@@ -275,7 +275,7 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
             for p in paths:
                 print(p)
         return 0
-    from fmu_build.build import build_report
+    from fmu_catalog.build import build_report
 
     out = out or ("build/fmus" if fmi_version == 2 else f"build/fmus{fmi_version}")
     try:

@@ -55,7 +55,7 @@ from .scenario import ResolvedScenario, Scenario, metric_refs, parse_scenario
 
 NS = 1_000_000_000
 
-# FMUs of the cross-check systems (fmu_build.build.build_all names)
+# FMUs of the cross-check systems (fmu_catalog.build.build_all names)
 TVLQR_LOOP_FMUS = ["SphericalPendulumRobot", "SwingUpLQR", "Disturbance"]
 
 TVLQR_LOOP_TOML = """\

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .definition import ContinuousDefinition, DiscreteDefinition, Var
+from .contract import KIND_CODES, TYPE_CODES, Component, Var, VariableRow
 from .errors import BuildError
 
 RUNTIME_DIR = Path(__file__).parent / "runtime"
@@ -66,11 +66,16 @@ def _c_double(v: float) -> str:
 # ------------------------------------------------------------------ CasADi functions
 
 
-def _continuous_functions(defn: ContinuousDefinition,
+def _check_column(defn: Component) -> ca.SX:
+    conds = defn.conditions()
+    return ca.vertcat(*[e for e, _ in conds]) if conds else ca.SX(0, 1)
+
+
+def _continuous_functions(defn: Component,
                           ident: str) -> tuple[list[ca.Function], ca.Function, ca.Function]:
     x, u, p = defn.x, defn.u, defn.p
     xdot, y = column(defn.xdot), column(defn.y)
-    c = ca.vertcat(*[chk.expr for chk in defn.checks]) if defn.checks else ca.SX(0, 1)
+    c = _check_column(defn)
     z = ca.vertcat(x, u)
     dx = ca.SX.sym("dx", x.numel())
     du = ca.SX.sym("du", u.numel())
@@ -95,16 +100,16 @@ def _continuous_functions(defn: ContinuousDefinition,
     return main, fwd, jac
 
 
-def _discrete_functions(defn: DiscreteDefinition, ident: str) -> list[ca.Function]:
-    ins = [defn.xd, defn.u, defn.p, defn.t]
-    if defn.data is not None:
-        ins.append(defn.data)
-    c = ca.vertcat(*[chk.expr for chk in defn.checks]) if defn.checks else ca.SX(0, 1)
+def _discrete_functions(defn: Component, ident: str) -> list[ca.Function]:
+    ins = [defn.x, defn.u, defn.p, defn.t]
+    if defn.table is not None:
+        ins.append(defn.table.sym)
+    c = _check_column(defn)
     try:
         return [
             ca.Function(f"{ident}_out", ins, [column(defn.y)], CSE),
-            ca.Function(f"{ident}_update", ins, [column(defn.xd_next)], CSE),
-            ca.Function(f"{ident}_x0", [defn.p], [column(defn.xd0)]),
+            ca.Function(f"{ident}_update", ins, [column(defn.x_next)], CSE),
+            ca.Function(f"{ident}_x0", [defn.p], [column(defn.x0)]),
             ca.Function(f"{ident}_checks", [defn.p], [column(c)]),
         ]
     except RuntimeError as e:
@@ -129,12 +134,23 @@ def _casadi_c(funcs: list[ca.Function], fname: str, prefix: str, tmp: Path) -> d
 # ------------------------------------------------------------------ model.c and CMakeLists.txt
 
 
-def _model_c(ident: str, kind: str, sizes: tuple[int, ...], names: list[str], inputs: list[Var],
-             parameters: list[Var], checks: list, step: float, slots: dict[str, bool],
+def variables_c(table: list[VariableRow], name: str = "variables") -> str:
+    """The C rows ``{vr, kind, type, index, name}`` (``rt_variable``, runtime/model.h) of a
+    compiled variable table; ``static``, so that the tables of the components of a fused FMU
+    do not collide."""
+    rows = [f"{{{r.vr}, {KIND_CODES[r.kind]}, {TYPE_CODES[r.type]}, {r.index}, {_c_string(r.name)}}}"
+            for r in table]
+    body = ",\n    ".join(rows)
+    return (f"/* {{vr, kind (rt_var_kind), type (RT_REAL/RT_INTEGER/RT_BOOLEAN), index, name}} */\n"
+            f"static const rt_variable {name}[] = {{\n    {body}\n}};\n")
+
+
+def _model_c(ident: str, kind: str, sizes: tuple[int, ...], table: list[VariableRow], inputs: list[Var],
+             parameters: list[Var], conds: list, step: float, slots: dict[str, bool],
              headers: list[str], data: tuple[int, int, str | None, int] = (0, 0, None, 0)) -> str:
     """The table ``rt_model_info`` (see runtime/model.h)."""
     nx, nu, ny, np_ = sizes
-    nc = len(checks)
+    nc = len(conds)
 
     def arr(ctype: str, name: str, items: list[str]) -> str:
         if not items:
@@ -156,16 +172,16 @@ def _model_c(ident: str, kind: str, sizes: tuple[int, ...], names: list[str], in
 #include "model.h"
 {includes}
 
-{arr("char* const", "names", [_c_string(n) for n in names])}
+{variables_c(table)}
 {arr("double", "p_start", p_start)}
 {arr("double", "u_start", u_start)}
-{arr("char* const", "check_messages", [_c_string(c.message) for c in checks])}
+{arr("char* const", "check_messages", [_c_string(m) for _, m in conds])}
 const rt_model rt_model_info = {{
     {_c_string(ident)},
     "@GUID@",
     {kind},
     {nx}, {nu}, {ny}, {np_}, {nc},
-    names,
+    variables, {len(table)},
     {"p_start" if np_ else "0"},
     {"u_start" if nu else "0"},
     {"check_messages" if nc else "0"},
@@ -196,7 +212,7 @@ endif()
 # ------------------------------------------------------------------ the sources/ folder
 
 
-def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
+def continuous_sources(defn: Component, ident: str, table: list[VariableRow],
                        h_int: float, fmi_version: int = 2) -> tuple[dict[str, str], list[str]]:
     """The generated sources/ files of a plant (name -> text) and the C files to compile."""
     main, fwd, jac = _continuous_functions(defn, ident)
@@ -207,8 +223,8 @@ def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
         files.update(_casadi_c([jac], f"{ident}_jac.c", f"{ident}_j_", Path(tmp)))
     sizes = (len(defn.states), len(defn.inputs), len(defn.outputs), len(defn.parameters))
     slots = dict.fromkeys(("ode", "out", "x0", "checks", "fwd", "jac"), True)
-    files["model.c"] = _model_c(ident, "RT_CONTINUOUS", sizes, names, defn.inputs,
-                                defn.parameters, defn.checks, h_int, slots,
+    files["model.c"] = _model_c(ident, "RT_CONTINUOUS", sizes, table, defn.inputs,
+                                defn.parameters, defn.conditions(), h_int, slots,
                                 [f"{ident}_model.h", f"{ident}_fwd.h", f"{ident}_jac.h"])
     c_files = runtime_files(fmi_version)[0] + [f"{ident}_model.c", f"{ident}_fwd.c",
                                                f"{ident}_jac.c", "model.c"]
@@ -216,7 +232,7 @@ def continuous_sources(defn: ContinuousDefinition, ident: str, names: list[str],
     return files, c_files
 
 
-def discrete_sources(defn: DiscreteDefinition, ident: str, names: list[str], ts: float,
+def discrete_sources(defn: Component, ident: str, table: list[VariableRow], ts: float,
                      data: tuple[int, int, str | None, int],
                      fmi_version: int = 2) -> tuple[dict[str, str], list[str]]:
     """The same for a controller; ``data``: (number of values, row length, resources/ file
@@ -227,8 +243,8 @@ def discrete_sources(defn: DiscreteDefinition, ident: str, names: list[str], ts:
     with tempfile.TemporaryDirectory() as tmp:
         files.update(_casadi_c(funcs, f"{ident}_model.c", f"{ident}_m_", Path(tmp)))
     slots = dict.fromkeys(("out", "x0", "checks", "update"), True)
-    files["model.c"] = _model_c(ident, "RT_DISCRETE", sizes, names, defn.inputs, defn.parameters,
-                                defn.checks, ts, slots, [f"{ident}_model.h"], data)
+    files["model.c"] = _model_c(ident, "RT_DISCRETE", sizes, table, defn.inputs, defn.parameters,
+                                defn.conditions(), ts, slots, [f"{ident}_model.h"], data)
     c_files = runtime_files(fmi_version)[0] + [f"{ident}_model.c", "model.c"]
     files["CMakeLists.txt"] = _cmakelists(ident, c_files, fmi_version)
     return files, c_files

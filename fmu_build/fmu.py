@@ -1,5 +1,4 @@
-"""Turn a :class:`~fmu_build.definition.ContinuousDefinition` or
-:class:`~fmu_build.definition.DiscreteDefinition` into an FMI 2.0 (or 3.0) FMU file.
+"""Turn a :class:`~fmu_build.contract.Component` into an FMI 2.0 (or 3.0) FMU file.
 
 A plant FMU holds Model Exchange and Co-Simulation, a controller FMU Co-Simulation (its data
 table in ``resources/``). :func:`build_fmu` checks the definition, generates the sources
@@ -24,11 +23,10 @@ from pathlib import Path
 
 from .codegen import RUNTIME_DIR, continuous_sources, discrete_sources, runtime_files
 from .compile import LARGE_SOURCE_BYTES, compile_shared_library, compiler_version, find_compiler
-from .definition import ContinuousDefinition, DiscreteDefinition
+from .contract import Component, variable_table
 from .errors import BuildError
 from .files import atomic_write, file_mode, file_sha256, write_zip
-from .model_description import (BUILDER_VERSION, continuous_model_description,
-                                discrete_model_description, value_references)
+from .model_description import BUILDER_VERSION, model_description
 from .model_description3 import build_description, fmi3_model_description
 from .units import base_unit as _base_unit  # noqa: F401  (old import path)
 from .units import derivative_unit  # noqa: F401  (old import path)
@@ -36,7 +34,7 @@ from .units import derivative_unit  # noqa: F401  (old import path)
 DEFAULT_H_INT = 1e-4
 DATA_MAGIC = b"SIPDATA1"
 
-__all__ = ["BuildError", "build_fmu", "build_fmu_status", "value_references"]
+__all__ = ["BuildError", "build_fmu", "build_fmu_status"]
 
 
 def data_file_bytes(values) -> bytes:
@@ -58,8 +56,11 @@ class _Generated:
     resources: dict[str, bytes]  # resources/ file name -> content
 
 
-def _check_definition(defn, step_name: str = "h_int") -> str:
+def _check_definition(defn: Component) -> str:
+    if not isinstance(defn, Component):
+        raise BuildError(f"{defn!r} is not a fmu_build.contract.Component")
     ident = defn.name
+    step_name = defn.step_name
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", ident):
         raise BuildError(f"model name {ident!r} is not a C identifier (it is the modelIdentifier)")
     names = [v.name for v in defn.states + defn.inputs + defn.outputs + defn.parameters]
@@ -75,60 +76,51 @@ def _check_definition(defn, step_name: str = "h_int") -> str:
 
 
 def _for_version(files: dict[str, str], xml: str, ident: str, c_files: list[str],
-                 fmi_version: int) -> str:
+                 fmi_version: int, table) -> str:
     """FMI 3: the same description in the 3.0 schema, and sources/buildDescription.xml."""
     if fmi_version == 2:
         return xml
     files["buildDescription.xml"] = build_description(ident, c_files)
-    return fmi3_model_description(xml)
+    return fmi3_model_description(xml, table)
 
 
-def _generate(defn: ContinuousDefinition, h_int: float, fmi_version: int = 2) -> _Generated:
+def _generate(defn: Component, h_int: float, fmi_version: int = 2) -> _Generated:
     ident = _check_definition(defn)
-    L = value_references(len(defn.states), len(defn.inputs), len(defn.outputs),
-                         len(defn.parameters))
-    names = (
-        ["time"]
-        + [v.name for v in defn.states]
-        + [f"der({v.name})" for v in defn.states]
-        + [v.name for v in defn.inputs + defn.outputs + defn.parameters]
-        + ["h_int"]
-    )
-    files, c_files = continuous_sources(defn, ident, names, h_int, fmi_version)
-    xml = continuous_model_description(defn, ident, L, h_int, c_files)
-    xml = _for_version(files, xml, ident, c_files, fmi_version)
+    table = variable_table(defn, h_int)
+    files, c_files = continuous_sources(defn, ident, table, h_int, fmi_version)
+    xml = model_description(defn, ident, c_files, table)
+    xml = _for_version(files, xml, ident, c_files, fmi_version, table)
     return _finish_generated(files, xml, {})
 
 
-def _generate_discrete(defn: DiscreteDefinition, fmi_version: int = 2) -> _Generated:
-    ident = _check_definition(defn, step_name="Ts")
-    ts = float(defn.sample_time)
+def _generate_discrete(defn: Component, fmi_version: int = 2) -> _Generated:
+    ident = _check_definition(defn)
+    ts = float(defn.Ts)
     if not (ts > 0 and math.isfinite(ts)):
-        raise BuildError(f"{ident}: sample_time must be positive, got {ts}")
+        raise BuildError(f"{ident}: sample time Ts must be positive, got {ts}")
     data = (0, 0, None, 0)
     resources = {}
-    if defn.data is not None:
+    if defn.table is not None:
         import numpy as np
 
-        values = np.asarray(defn.data_values, dtype=float).ravel()
-        n_data, data_row = values.size, int(defn.data_row)
+        if defn.table.values is None:
+            raise BuildError(f"{ident}: the data table has no values")
+        values = np.asarray(defn.table.values, dtype=float).ravel()
+        n_data, data_row = values.size, int(defn.table.row)
         want = data_row if data_row > 0 else n_data
-        if defn.data.numel() != want or (data_row > 0 and n_data % data_row):
-            raise BuildError(f"{ident}: data has {defn.data.numel()} entries, the table "
+        if defn.table.sym.numel() != want or (data_row > 0 and n_data % data_row):
+            raise BuildError(f"{ident}: data has {defn.table.sym.numel()} entries, the table "
                              f"{n_data} values in rows of {data_row}")
         if not np.all(np.isfinite(values)):
-            raise BuildError(f"{ident}: data_values contain non-finite numbers")
+            raise BuildError(f"{ident}: the data table contains non-finite numbers")
         data_file = f"{ident}.bin"
         blob = data_file_bytes(values)
         data = (n_data, data_row, data_file, zlib.crc32(blob[16:]))
         resources = {data_file: blob}
-    sizes = (len(defn.states), len(defn.inputs), len(defn.outputs), len(defn.parameters))
-    L = value_references(*sizes, n_der=0)
-    names = (["time"] + [v.name for v in defn.states + defn.inputs + defn.outputs
-                         + defn.parameters] + ["Ts"])
-    files, c_files = discrete_sources(defn, ident, names, ts, data, fmi_version)
-    xml = discrete_model_description(defn, ident, L, ts, c_files)
-    xml = _for_version(files, xml, ident, c_files, fmi_version)
+    table = variable_table(defn)
+    files, c_files = discrete_sources(defn, ident, table, ts, data, fmi_version)
+    xml = model_description(defn, ident, c_files, table)
+    xml = _for_version(files, xml, ident, c_files, fmi_version, table)
     return _finish_generated(files, xml, resources)
 
 
@@ -189,7 +181,7 @@ def _platform() -> str:
 
 
 def build_fmu(
-    defn: ContinuousDefinition | DiscreteDefinition,
+    defn: Component,
     out_dir: Path,
     *,
     opt_level: str = "-O2",
@@ -204,7 +196,7 @@ def build_fmu(
 
 
 def build_fmu_status(
-    defn: ContinuousDefinition | DiscreteDefinition,
+    defn: Component,
     out_dir: Path,
     *,
     opt_level: str = "-O2",
@@ -217,15 +209,15 @@ def build_fmu_status(
 ) -> tuple[Path, str]:
     """Build ``out_dir/<defn.name>.fmu``; returns ``(path, "built" | "unchanged")``.
 
-    A :class:`ContinuousDefinition` gives a Model Exchange + Co-Simulation FMU, a
-    :class:`DiscreteDefinition` a Co-Simulation FMU (data table in ``resources/``).
+    A continuous :class:`Component` gives a Model Exchange + Co-Simulation FMU, a sampled
+    one a Co-Simulation FMU (data table in ``resources/``).
 
     Rebuilds only when the generated sources, the runtime, the compiler or the flags
     changed (a stamp file ``<name>.fmu.stamp`` sits next to the FMU). ``h_int`` is the
     default internal RK4 step of Co-Simulation (else ``defn.h_int`` if the definition has
     one, else 1e-4 s). Raises :class:`BuildError` with the compiler's stderr on failure.
 
-    ``inputs`` (file or setting -> digest, from :mod:`fmu_build.build`) and ``stamp_extra``
+    ``inputs`` (file or setting -> digest, from :mod:`fmu_catalog.build`) and ``stamp_extra``
     are recorded in the stamp: the next ``cosim build`` compares the inputs without
     generating any code. "unchanged" means the generated code equals the stamp's, so the
     FMU was kept and only the stamp refreshed. ``fmi_version`` 3 builds the FMI 3.0 FMU
@@ -233,12 +225,13 @@ def build_fmu_status(
     """
     t_start = time.perf_counter()
     h = float(h_int if h_int is not None else getattr(defn, "h_int", None) or DEFAULT_H_INT)
+    _check_definition(defn)
     if not (h > 0 and math.isfinite(h)):
         raise BuildError(f"{defn.name}: h_int must be positive, got {h}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rt_sources, rt_headers = runtime_files(fmi_version)  # raises for an unknown version
-    if isinstance(defn, DiscreteDefinition):
+    if not defn.continuous:
         gen = _generate_discrete(defn, fmi_version)
     else:
         gen = _generate(defn, h, fmi_version)

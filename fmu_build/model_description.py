@@ -1,20 +1,19 @@
-"""modelDescription.xml (FMI 2.0) of the plant and the controller FMUs.
-
-Value references (mirrored by ``rt_classify`` in runtime.c): 0 time, then the states,
-their derivatives, inputs, outputs, parameters and finally the CS step ``h_int``
-(controllers: no derivatives, and the sample time ``Ts`` last).
+"""modelDescription.xml (FMI 2.0) of the plant and the controller FMUs, rendered from the
+component's compiled variable table (:func:`fmu_build.contract.variable_table`): value
+references, kinds, types, causality, variability, units, bounds and starts come from there,
+the same table that becomes ``rt_variables`` in model.c, so the XML and the runtime cannot
+disagree about what a value reference is.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 
 from .codegen import column
-from .definition import ContinuousDefinition, DiscreteDefinition
-from .units import SI_BASE, base_unit, derivative_unit
+from .contract import Component, VariableRow, variable_table
+from .units import SI_BASE, base_unit
 
 BUILDER_VERSION = "1"  # the generationTool attribute; also part of every build stamp
 STEP_SIZE = 0.001
@@ -28,94 +27,69 @@ LOG_CATEGORIES = [
 ]
 
 
-# ------------------------------------------------------------------ value references
+def vrs(table: list[VariableRow], kind: str) -> list[int]:
+    """The value references of one kind, in index order."""
+    return [r.vr for r in table if r.kind == kind]
 
 
-@dataclass(frozen=True)
-class Layout:
-    """Value reference of every variable, in ModelVariables order (index = vr + 1)."""
-
-    x: list[int]
-    dx: list[int]
-    u: list[int]
-    y: list[int]
-    p: list[int]
-    step: int
-
-
-def value_references(nx: int, nu: int, ny: int, np_: int, *, n_der: int | None = None) -> Layout:
-    """The runtime's fixed value-reference layout for the given sizes."""
-    n_der = nx if n_der is None else n_der
-    b = 1
-    blocks = []
-    for n in (nx, n_der, nu, ny, np_):
-        blocks.append(list(range(b, b + n)))
-        b += n
-    return Layout(*blocks, step=b)
-
-
-# ------------------------------------------------------------------ plants
-
-
-def continuous_model_description(
-    defn: ContinuousDefinition, ident: str, L: Layout, h_int: float, c_files: list[str]
-) -> str:
-    """Model Exchange and Co-Simulation, with the internal RK4 step ``h_int`` a parameter."""
-    sv = [
-        _scalar("time", 0, "Simulation time", ' causality="independent" variability="continuous"',
-                ' unit="s"')
-    ]
-    units = ["s"]
-    for i, v in enumerate(defn.states):
-        caus = "output" if defn.state_is_output[i] else "local"
-        sv.append(_scalar(v.name, L.x[i], v.description,
-                          f' causality="{caus}" variability="continuous" initial="calculated"',
-                          _unit_attr(v.unit)))
-        units.append(v.unit)
-    for i, v in enumerate(defn.states):
-        du = derivative_unit(v.unit)
-        sv.append(_scalar(f"der({v.name})", L.dx[i], f"Time derivative of {v.name}",
-                          ' causality="local" variability="continuous" initial="calculated"',
-                          f"{_unit_attr(du)} derivative=\"{L.x[i] + 1}\""))
-        units.append(du)
-    for i, v in enumerate(defn.inputs):
-        start = v.start if v.start is not None else 0.0
-        sv.append(_scalar(v.name, L.u[i], v.description,
-                          ' causality="input" variability="continuous"',
-                          f'{_unit_attr(v.unit)} start="{start!r}"'))
-        units.append(v.unit)
-    for i, v in enumerate(defn.outputs):
-        sv.append(_scalar(v.name, L.y[i], v.description,
-                          ' causality="output" variability="continuous" initial="calculated"',
-                          _unit_attr(v.unit)))
-        units.append(v.unit)
-    for i, v in enumerate(defn.parameters):
-        sv.append(_scalar(v.name, L.p[i], v.description,
-                          ' causality="parameter" variability="fixed" initial="exact"',
-                          f'{_unit_attr(v.unit)}{_bounds_attr(v)} start="{float(v.start)!r}"'))
-        units.append(v.unit)
-    sv.append(_scalar("h_int", L.step, "Internal fixed step of the Co-Simulation RK4 integrator",
-                      ' causality="parameter" variability="fixed" initial="exact"',
-                      f' unit="s" start="{h_int!r}"'))
+def model_description(defn: Component, ident: str, c_files: list[str],
+                      table: list[VariableRow] | None = None) -> str:
+    """FMI 2.0 modelDescription.xml: plants Model Exchange + Co-Simulation (RK4 step
+    ``h_int`` a parameter), controllers Co-Simulation (sample time ``Ts`` a parameter)."""
+    table = table or variable_table(defn)
+    sv = [_variable(r) for r in table]
+    units = [r.unit for r in table]
     files = _source_files_xml(c_files)
-    common = (
-        f'modelIdentifier="{ident}" canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
-        'providesDirectionalDerivative="true" canNotUseMemoryManagementFunctions="false"'
-    )
-    interfaces = f"""  <ModelExchange {common} completedIntegratorStepNotNeeded="true">
+    if defn.continuous:
+        common = (
+            f'modelIdentifier="{ident}" canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+            'providesDirectionalDerivative="true" canNotUseMemoryManagementFunctions="false"'
+        )
+        interfaces = f"""  <ModelExchange {common} completedIntegratorStepNotNeeded="true">
 {files}
   </ModelExchange>
   <CoSimulation {common} canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0">
 {files}
   </CoSimulation>"""
-    return _xml_document(defn, interfaces, units, STEP_SIZE, sv, _continuous_structure(defn, L))
+        return _xml_document(defn, interfaces, units, STEP_SIZE, sv, _continuous_structure(defn, table))
+    interfaces = f"""  <CoSimulation modelIdentifier="{ident}" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false" canNotUseMemoryManagementFunctions="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0">
+{files}
+  </CoSimulation>"""
+    ts = table[-1].start
+    return _xml_document(defn, interfaces, units, ts, sv, _discrete_structure(defn, table))
 
 
-def _continuous_structure(defn: ContinuousDefinition, L: Layout) -> str:
+def _variable(r: VariableRow) -> str:
+    attrs = f' causality="{r.causality}" variability="{r.variability}"'
+    if r.initial:
+        attrs += f' initial="{r.initial}"'
+    if r.type == "Real":
+        typed = _unit_attr(r.unit) + _bounds_attr(r)
+        if r.derivative_of is not None:
+            typed += f' derivative="{r.derivative_of + 1}"'
+    elif r.type == "Integer":
+        typed = _bounds_attr(r, integer=True)
+    else:
+        typed = ""
+    if r.start is not None:
+        typed += f' start="{_start_text(r)}"'
+    return _scalar(r.name, r.vr, r.description, attrs, typed, r.type)
+
+
+def _start_text(r: VariableRow) -> str:
+    if r.type == "Boolean":
+        return "true" if r.start else "false"
+    if r.type == "Integer":
+        return str(int(r.start))
+    return repr(float(r.start))
+
+
+def _continuous_structure(defn: Component, table: list[VariableRow]) -> str:
     x, u, p = defn.x, defn.u, defn.p
+    X, DX, U, Y, P = (vrs(table, k) for k in ("state", "derivative", "input", "output", "parameter"))
     xdot, y, x0 = column(defn.xdot), column(defn.y), column(defn.x0)
-    xu_index = [v + 1 for v in L.x + L.u]
-    up_index = [v + 1 for v in L.u + L.p]
+    xu_index = [v + 1 for v in X + U]
+    up_index = [v + 1 for v in U + P]
     up = ca.vertcat(u, p)
     xu = ca.vertcat(x, u)
     y_deps = _deps(y, xu, xu_index)
@@ -125,15 +99,15 @@ def _continuous_structure(defn: ContinuousDefinition, L: Layout) -> str:
     dx_init = _deps(ca.substitute(xdot, x, x0), up, up_index)
     y_init = _deps(ca.substitute(y, x, x0), up, up_index)
 
-    outputs = [(L.x[i] + 1, [L.x[i] + 1]) for i, o in enumerate(defn.state_is_output) if o]
-    outputs += [(L.y[i] + 1, y_deps[i]) for i in range(len(L.y))]
-    init = [(L.x[i] + 1, x_init[i]) for i in range(len(L.x))]
-    init += [(L.dx[i] + 1, dx_init[i]) for i in range(len(L.dx))]
-    init += [(L.y[i] + 1, y_init[i]) for i in range(len(L.y))]
+    outputs = [(X[i] + 1, [X[i] + 1]) for i, o in enumerate(defn.state_is_output) if o]
+    outputs += [(Y[i] + 1, y_deps[i]) for i in range(len(Y))]
+    init = [(X[i] + 1, x_init[i]) for i in range(len(X))]
+    init += [(DX[i] + 1, dx_init[i]) for i in range(len(DX))]
+    init += [(Y[i] + 1, y_init[i]) for i in range(len(Y))]
     parts = ["  <ModelStructure>"]
     for tag, items in (
         ("Outputs", sorted(outputs)),
-        ("Derivatives", [(L.dx[i] + 1, dx_deps[i]) for i in range(len(L.dx))]),
+        ("Derivatives", [(DX[i] + 1, dx_deps[i]) for i in range(len(DX))]),
         ("InitialUnknowns", sorted(init)),
     ):
         if items:
@@ -142,53 +116,19 @@ def _continuous_structure(defn: ContinuousDefinition, L: Layout) -> str:
     return "\n".join(parts)
 
 
-# ------------------------------------------------------------------ controllers
-
-
-def discrete_model_description(
-    defn: DiscreteDefinition, ident: str, L: Layout, ts: float, c_files: list[str]
-) -> str:
-    """Co-Simulation only, with the sample time ``Ts`` a parameter."""
-    sv = [_scalar("time", 0, "Simulation time",
-                  ' causality="independent" variability="continuous"', ' unit="s"')]
-    units = ["s"]
-    groups = [
-        (defn.states, L.x, ' causality="local" variability="discrete" initial="calculated"', None),
-        (defn.inputs, L.u, ' causality="input" variability="continuous"', "input"),
-        # sampled: the outputs change only at the sample instants (held in between)
-        (defn.outputs, L.y, ' causality="output" variability="discrete" initial="calculated"',
-         None),
-        (defn.parameters, L.p, ' causality="parameter" variability="fixed" initial="exact"',
-         "param"),
-    ]
-    for vars_, vr, attrs, start in groups:
-        for v, r in zip(vars_, vr):
-            real = _unit_attr(v.unit) + _bounds_attr(v)
-            if start:
-                real += f' start="{float(v.start if v.start is not None else 0.0)!r}"'
-            sv.append(_scalar(v.name, r, v.description, attrs, real))
-            units.append(v.unit)
-    sv.append(_scalar("Ts", L.step, "Sample time; communication steps must be multiples of it",
-                      ' causality="parameter" variability="fixed" initial="exact"',
-                      f' unit="s" start="{ts!r}"'))
-    interfaces = f"""  <CoSimulation modelIdentifier="{ident}" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false" canNotUseMemoryManagementFunctions="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0">
-{_source_files_xml(c_files)}
-  </CoSimulation>"""
-    return _xml_document(defn, interfaces, units, ts, sv, _discrete_structure(defn, L))
-
-
-def _discrete_structure(defn: DiscreteDefinition, L: Layout) -> str:
-    u_index = [v + 1 for v in L.u]
-    up_index = [v + 1 for v in L.u + L.p]
+def _discrete_structure(defn: Component, table: list[VariableRow]) -> str:
+    U, Y, P = (vrs(table, k) for k in ("input", "output", "parameter"))
+    u_index = [v + 1 for v in U]
+    up_index = [v + 1 for v in U + P]
     y = column(defn.y)
     y_deps = _deps(y, defn.u, u_index)
-    y_init = _deps(ca.substitute(y, defn.xd, column(defn.xd0)), ca.vertcat(defn.u, defn.p),
+    y_init = _deps(ca.substitute(y, defn.x, column(defn.x0)), ca.vertcat(defn.u, defn.p),
                    up_index)
     structure = ["  <ModelStructure>"]
-    if L.y:
-        structure += ["    <Outputs>", *[_unknown(r + 1, d) for r, d in zip(L.y, y_deps)],
+    if Y:
+        structure += ["    <Outputs>", *[_unknown(r + 1, d) for r, d in zip(Y, y_deps)],
                       "    </Outputs>", "    <InitialUnknowns>",
-                      *[_unknown(r + 1, d) for r, d in zip(L.y, y_init)], "    </InitialUnknowns>"]
+                      *[_unknown(r + 1, d) for r, d in zip(Y, y_init)], "    </InitialUnknowns>"]
     structure.append("  </ModelStructure>")
     return "\n".join(structure)
 
@@ -214,18 +154,19 @@ def _unknown(index: int, deps: list[int]) -> str:
     return f'      <Unknown index="{index}" dependencies="{d}" dependenciesKind="{kind}"/>'
 
 
-def _scalar(name: str, vr: int, desc: str, attrs: str, real: str) -> str:
+def _scalar(name: str, vr: int, desc: str, attrs: str, real: str, type_: str = "Real") -> str:
     d = f" description={quoteattr(desc)}" if desc else ""
     return (
         f"    <ScalarVariable name={quoteattr(name)} valueReference=\"{vr}\"{d}{attrs}>\n"
-        f"      <Real{real}/>\n    </ScalarVariable>"
+        f"      <{type_}{real}/>\n    </ScalarVariable>"
     )
 
 
-def _bounds_attr(v) -> str:
-    """min/max of a parameter; the FMU checks the same bounds (definition.bound_checks)."""
-    out = f' min="{float(v.min)!r}"' if v.min is not None else ""
-    return out + (f' max="{float(v.max)!r}"' if v.max is not None else "")
+def _bounds_attr(v, integer: bool = False) -> str:
+    """min/max of a variable; for a parameter the FMU checks the same bounds (checks.Range)."""
+    fmt = (lambda x: str(int(x))) if integer else (lambda x: repr(float(x)))
+    out = f' min="{fmt(v.min)}"' if v.min is not None else ""
+    return out + (f' max="{fmt(v.max)}"' if v.max is not None else "")
 
 
 def _unit_attr(unit: str) -> str:

@@ -43,9 +43,13 @@ _VAR_ATTRS = ("name", "valueReference", "description", "causality", "variability
 _REAL_ATTRS = ("unit", "min", "max", "start")
 
 
-def fmi3_model_description(fmi2_xml: str) -> str:
+def fmi3_model_description(fmi2_xml: str, table=None) -> str:
     """The FMI 3.0 modelDescription.xml with the same variables, value references, units,
-    bounds, starts and dependencies as ``fmi2_xml`` (whose ``@GUID@`` placeholder is kept)."""
+    bounds, starts and dependencies as ``fmi2_xml`` (whose ``@GUID@`` placeholder is kept).
+
+    ``table``: the compiled variable table (:func:`fmu_build.contract.variable_table`) the XML
+    was rendered from; its ``type`` column gives each variable's FMI 3 type (Float64,
+    Int32, Boolean)."""
     root = ET.fromstring(fmi2_xml.encode())
     out = ['<?xml version="1.0" encoding="UTF-8"?>', "<fmiModelDescription", '  fmiVersion="3.0"']
     for a2, a3 in (("modelName", "modelName"), ("guid", "instantiationToken"),
@@ -68,7 +72,8 @@ def fmi3_model_description(fmi2_xml: str) -> str:
     variables = root.find("ModelVariables").findall("ScalarVariable")
     vr_of_index = {i + 1: v.attrib["valueReference"] for i, v in enumerate(variables)}
     out.append("  <ModelVariables>")
-    out += [_float64(v, vr_of_index) for v in variables]
+    types = {str(r.vr): r.type for r in table} if table is not None else {}
+    out += [_float64(v, vr_of_index, types.get(v.attrib["valueReference"], "Real")) for v in variables]
     out.append("  </ModelVariables>")
     out.append(_structure(root.find("ModelStructure"), vr_of_index))
     out.append("</fmiModelDescription>")
@@ -112,15 +117,18 @@ def _copy(el: ET.Element, indent: str) -> str:
     return indent + ET.tostring(el, encoding="unicode").rstrip()
 
 
-def _float64(v: ET.Element, vr_of_index: dict[int, str]) -> str:
-    real = v.find("Real")
+_FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+def _float64(v: ET.Element, vr_of_index: dict[int, str], type_: str = "Real") -> str:
+    real = v.find(type_)
     if real is None:
-        raise ValueError(f"variable {v.attrib['name']}: only Real variables are rendered")
+        raise ValueError(f"variable {v.attrib['name']}: no {type_} element in the FMI 2 description")
     attrs = [f"{a}={quoteattr(v.attrib[a])}" for a in _VAR_ATTRS if a in v.attrib]
     attrs += [f"{a}={quoteattr(real.attrib[a])}" for a in _REAL_ATTRS if a in real.attrib]
     if "derivative" in real.attrib:  # FMI 2: index of the state; FMI 3: its value reference
         attrs.append(f'derivative="{vr_of_index[int(real.attrib["derivative"])]}"')
-    return f"    <Float64 {' '.join(attrs)}/>"
+    return f"    <{_FMI3_TYPE[type_]} {' '.join(attrs)}/>"
 
 
 def _structure(ms: ET.Element, vr_of_index: dict[int, str]) -> str:

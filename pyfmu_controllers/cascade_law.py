@@ -41,7 +41,10 @@ from fmu_build.model.parameters import ParameterSet, load_parameter_set
 
 from . import cascade_design
 from . import weights as W
-from .laws import DiscreteLaw, Signals, nonnegative, positive, prune_parameters, unit_interval
+from fmu_build.checks import nonnegative, positive
+from fmu_build.contract import Component, Signals
+
+from .laws import sampled_law
 from .tvlqr_law import robot_gravity
 
 N_Q = 9
@@ -78,7 +81,7 @@ def variant_defaults(variant: str = "simulation", pset: ParameterSet | None = No
 
 
 def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", Ts: float = W.TS,
-                **overrides) -> DiscreteLaw:
+                **overrides) -> Component:
     """The cascade law; parameter defaults from :func:`variant_defaults`, replaced by ``overrides``."""
     pset = pset or load_parameter_set()
     dflt = {**variant_defaults(variant, pset), **overrides}
@@ -89,7 +92,8 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     u = Signals("input")
     q = u.vector("q_meas", N_Q, "rad", "measured joint angle")
     qd = u.vector("qd_meas", N_Q, "rad/s", "measured joint velocity")
-    enable = u.scalar("enable", "", "1: cascade active (from the supervisor, 4.3); 0: integrators held")
+    enable = u.flag("enable", "true: cascade active (from the supervisor, 4.3); false: integrators and desired "
+                    "trajectory held")
 
     xs = Signals("state")
     descr = ["1 while the integrators run", "integrator of r_x - r0_x (4.15d)", "integrator of r_y - r0_y (4.15c)",
@@ -100,8 +104,8 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     active, rI, r_d_state, rd_d_state = syms[0], ca.vertcat(*syms[1:3]), ca.vertcat(*syms[3:5]), ca.vertcat(*syms[5:7])
 
     p = Signals("parameter")
-    k_q8 = p.vector("k_q8", 5, "", "outer LQR gain (q8, rdd_y), (4.16b), entry", dflt["k_q8"], src_outer)
-    k_q9 = p.vector("k_q9", 5, "", "outer LQR gain (q9, rdd_x), (4.16a), entry", dflt["k_q9"], src_outer)
+    k_q8 = _outer_gains(p, "q8", dflt["k_q8"], src_outer)
+    k_q9 = _outer_gains(p, "q9", dflt["k_q9"], src_outer)
     K0 = p.vector("K0", 6, "1/s2", "Cartesian stiffness K_0 (4.21), diagonal entry", dflt["K0"], src_cart)
     K1 = p.vector("K1", 6, "1/s", "Cartesian damping K_1 (4.21), diagonal entry", dflt["K1"], src_cart)
     K0n = p.vector("K0n", 9, "1/s2", "null-space stiffness K_0,n (4.24), diagonal entry", dflt["K0n"], src_cart)
@@ -110,12 +114,14 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
                     dflt["q_r0"], "thesis (3.22), 4.2.2")
     B_t = p.vector("B_tilde", N_R, "kg.m2", "B~ of the quasi-static elastic model (4.28), joint", dflt["B_tilde"],
                    "4.2.2: B~ = I")
-    cC = p.scalar("use_coriolis", "", "1: C_s qd in (4.25); 0: C_s = 0 (experiment, 6.1.2)", dflt["use_coriolis"])
-    cG = p.scalar("robot_gravity_compensated", "", "1: subtract g_r (the robot controller adds it, 6.1.2)",
-                  dflt["robot_gravity_compensated"])
-    cE = p.scalar("use_elastic_mass", "", "1: D~ = D + diag(B~, 0, 0) in (4.25) (4.27-4.28)", dflt["use_elastic_mass"])
-    cD = p.scalar("outer_uses_desired", "", "1: outer LQR uses the integrated r_d, rd_d; 0: measured r, rd",
-                  dflt["outer_uses_desired"])
+    cC = p.flag("use_coriolis", "true: the Coriolis and centrifugal torque C_s qd in (4.25); false: C_s = 0 "
+                "(experiment, 6.1.2)", dflt["use_coriolis"])
+    cG = p.flag("robot_gravity_compensated", "true: subtract the robot gravity g_r (the robot controller adds it, "
+                "6.1.2); false: full torque", dflt["robot_gravity_compensated"])
+    cE = p.flag("use_elastic_mass", "true: mass matrix D~ = D + diag(B~, 0, 0) in (4.25) (4.27-4.28); false: D",
+                dflt["use_elastic_mass"])
+    cD = p.flag("outer_uses_desired", "true: the outer LQR uses the integrated desired r_d, rd_d; false: the "
+                "measured r, rd", dflt["outer_uses_desired"])
     lam_max = p.scalar("sr_lambda_max", "", "singularity-robust inverse (not in the thesis): largest damping "
                        "lambda of J^T (J J^T + lambda^2 I)^-1 in (4.23); 0 (default): the exact J^+ of (4.23)",
                        dflt["sr_lambda_max"], "this project (Nakamura & Hanafusa 1986 variable damping)")
@@ -190,20 +196,43 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     ys.vector("rdd_d", 2, "m/s2", "desired acceleration of the tool attachment point (4.16), x/y")
     ys.vector("r_d", 3, "m", "desired position of the tool attachment point (4.2.3)")
     ys.vector("rd_d", 3, "m/s", "desired velocity of the tool attachment point (4.2.3)")
-    ys.vector("e_z", 6, "", "Cartesian error dz = [r - r_d; d_eps] (4.20, 5.6), entry")
-    ys.vector("e_zd", 6, "", "Cartesian velocity error zd - zd_d (5.7), entry")
+    # dz = [r - r_d; d_eps] (4.20) mixes a position error (m) with the vector part of the
+    # orientation-error quaternion (dimensionless), dzd a velocity (m/s) with an angular one
+    for k in (1, 2, 3):
+        ys.scalar(f"e_z[{k}]", "m", f"Cartesian position error r - r_d of the tool attachment point, "
+                  f"{_AXES[k - 1]} in frame 0 [dz of 4.20, 5.6]")
+    for k in (4, 5, 6):
+        ys.scalar(f"e_z[{k}]", "1", f"orientation error: vector part of the quaternion of R R_d^T, "
+                  f"{_AXES[k - 4]} [d_eps of 4.20, 5.6]")
+    for k in (1, 2, 3):
+        ys.scalar(f"e_zd[{k}]", "m/s", f"Cartesian velocity error of the tool attachment point, "
+                  f"{_AXES[k - 1]} in frame 0 [dzd of 5.7]")
+    for k in (4, 5, 6):
+        ys.scalar(f"e_zd[{k}]", "rad/s", f"angular velocity error of the tool, {_AXES[k - 4]} in frame 0 [dzd of 5.7]")
     ys.vector("r_meas", 3, "m", "tool attachment point r = FK(q_meas)")
     xd0 = ca.SX.zeros(len(STATE_NAMES))
     checks = [nonnegative(B_t[i], f"B_tilde[{i + 1}]") for i in range(N_R)]
-    checks += [unit_interval(s, n) for s, n in ((cC, "use_coriolis"), (cG, "robot_gravity_compensated"),
-                                                (cE, "use_elastic_mass"), (cD, "outer_uses_desired"))]
     checks += [nonnegative(lam_max, "sr_lambda_max"), positive(mu0, "sr_mu0")]
-    p_sym, p_vars, checks = prune_parameters(p, [y, xd_next], P, checks)
-    return DiscreteLaw(
-        name="Cascade", description=f"cascade stabilizer (thesis 4.2), {variant} defaults", Ts=Ts,
-        t=t, xd=xs.sym, u=u.sym, p=p_sym, w=ca.SX(0, 1), y=y, xd_next=xd_next, xd0=xd0,
-        states=xs.vars, inputs=u.vars, outputs=ys.vars, parameters=p_vars, checks=checks, sources=p.sources,
-        notes=[f"variant {variant}", "desired trajectory integrated exactly for a ZOH acceleration"])
+    return sampled_law("CascadeStabilizer", f"Cascade stabilizer of the upright pendulum: outer LQRs on the pendulum "
+                       f"angles, inner Cartesian impedance control of the tool (thesis 4.2), {variant} defaults",
+                       Ts, t, xs, u, p, ys, y, xd_next, P=P, checks=checks, xd0=xd0,
+                       notes=[f"variant {variant}", "desired trajectory integrated exactly for a ZOH acceleration"])
+
+
+_AXES = "xyz"
+# outer LQR state [q, qd, r - r0, rd, integral of r - r0] (4.16): units of the gains to rdd (m/s2)
+_OUTER = (("m/s2.rad", "pendulum angle {n} (q[{j}])"), ("m/s.rad", "the rate of pendulum angle {n} (q[{j}])"),
+          ("1/s2", "the tool position error r_{a} - r0_{a}"), ("1/s", "the tool velocity rd_{a}"),
+          ("1/s3", "the integral of r_{a} - r0_{a}"))
+
+
+def _outer_gains(p: Signals, angle: str, start, source: str) -> ca.SX:
+    """k_q8 (to rdd_y, 4.16b) or k_q9 (to rdd_x, 4.16a), entry by entry with their units."""
+    j, n, a, acc, eq = (8, 1, "y", "rdd_y", "b") if angle == "q8" else (9, 2, "x", "rdd_x", "a")
+    syms = [p.scalar(f"k_{angle}[{k}]", unit, f"outer LQR gain from {what.format(n=n, j=j, a=a)} to the desired "
+                     f"tool acceleration {acc} [4.16{eq}]", start[k - 1], source)
+            for k, (unit, what) in enumerate(_OUTER, start=1)]
+    return ca.vertcat(*syms)
 
 
 def _ldl_det(M: ca.SX) -> ca.SX:

@@ -13,15 +13,16 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fmu_build.definition import Check
+from fmu_build.checks import nonnegative
+from fmu_build.contract import Component, Signals
 
 from . import weights as W
-from .laws import DiscreteLaw, Signals, nonnegative, with_bounds
+from .laws import sampled_law
 
 N_PULSES = 4
 
 
-def disturbance_law(pulses=W.DISTURBANCE_PULSES_SIMULATION, n_pulses: int = N_PULSES, Ts: float = W.TS) -> DiscreteLaw:
+def disturbance_law(pulses=W.DISTURBANCE_PULSES_SIMULATION, n_pulses: int = N_PULSES, Ts: float = W.TS) -> Component:
     if len(pulses) > n_pulses:
         raise ValueError(f"at most {n_pulses} pulses, got {len(pulses)}")
     slots = list(pulses) + [W.Pulse(0.0, 0.0, 0.0, 0.0)] * (n_pulses - len(pulses))
@@ -37,11 +38,8 @@ def disturbance_law(pulses=W.DISTURBANCE_PULSES_SIMULATION, n_pulses: int = N_PU
     ys = Signals("output")
     ys.vector("F_ext", 2, "N", "disturbance force on the rod end (2.18), component")
     bounds = [nonnegative(dur[i], f"duration[{i + 1}]") for i in range(n_pulses)]
-    return DiscreteLaw(
-        name="Disturbance", description="rectangular force pulses on F_ext (thesis 5.3)", Ts=Ts,
-        t=t, xd=ca.SX(0, 1), u=ca.SX(0, 1), p=p.sym, w=ca.SX(0, 1), y=y, xd_next=ca.SX(0, 1),
-        xd0=ca.SX(0, 1), states=[], inputs=[], outputs=ys.vars, parameters=with_bounds(p.vars, bounds),
-        checks=[Check(*b) for b in bounds], sources=p.sources)
+    return sampled_law("Disturbance", "Rectangular disturbance force pulses on the rod end F_ext (thesis 5.3)", Ts, t,
+                       Signals("state"), Signals("input"), p, ys, y, ca.SX(0, 1), checks=bounds)
 
 
 def reference_force(t: float, prm: dict, Ts: float = W.TS) -> np.ndarray:

@@ -25,13 +25,16 @@ import casadi as ca
 import numpy as np
 
 from . import weights as W
-from .laws import DiscreteLaw, Signals, positive, prune_parameters, unit_interval
+from fmu_build.checks import Range, positive
+from fmu_build.contract import INTEGER, Component, Signals
+
+from .laws import sampled_law
 
 N_Q = 9
 
 
 def sensor_law(Ts: float = W.TS, quantize_joints=(), offsets=None, velocity_filter: bool = False,
-               dt1_exact_zoh: bool = False) -> DiscreteLaw:
+               dt1_exact_zoh: bool = False) -> Component:
     """Sensor law; the arguments set the parameter defaults (all effects off by default)."""
     qflag = np.zeros(N_Q)
     for j in quantize_joints:
@@ -40,18 +43,21 @@ def sensor_law(Ts: float = W.TS, quantize_joints=(), offsets=None, velocity_filt
     q = u.vector("q", N_Q, "rad", "true joint angle (plant)")
     qd = u.vector("qd", N_Q, "rad/s", "true joint velocity (plant)")
     xs = Signals("state")
-    init = xs.scalar("initialized", "", "1 after the first sample (filter initialized by 6.3)", 0.0)
+    init = xs.scalar("initialized", "", "1 after the first sample, 0 before (the filter state is initialized by 6.3)",
+                     0.0)
     xf = xs.vector("x_filter", N_Q, "rad/s", "D-T1 filter state x_qd (6.2), joint", 0.0)
     p = Signals("parameter")
-    qz = p.vector("quantize", N_Q, "", "1: quantize the angle of joint", qflag, "5.1: joints 8, 9")
-    bits = p.scalar("encoder_bits", "", "encoder resolution in bits per revolution", W.ENCODER_BITS, "5.1, 6.1.3")
+    qz = p.vector("quantize", N_Q, "", "true: quantize the measured angle of joint", qflag, "5.1: joints 8, 9",
+                  type="Boolean", labels={8: "pendulum angle 1", 9: "pendulum angle 2"})
+    bits = p.scalar("encoder_bits", "", "encoder resolution in bits per revolution (quantization step 2 pi / 2^bits)",
+                    W.ENCODER_BITS, "5.1, 6.1.3", type=INTEGER)
     off = p.vector("q_offset", N_Q, "rad", "calibration offset added to the measured angle of joint",
                    np.zeros(N_Q) if offsets is None else offsets, "(5.8) for the calibration scenario")
-    filt = p.scalar("velocity_filter", "", "1: velocities from the D-T1 filter (6.2); 0: true velocities",
-                    float(velocity_filter), "5.1, 6.1.4")
+    filt = p.flag("velocity_filter", "true: measured velocities from the D-T1 filter (6.2); false: the true "
+                  "velocities", velocity_filter, "5.1, 6.1.4")
     T1 = p.scalar("T1", "s", "time constant of the D-T1 filter (5.2)", W.DT1_TIME_CONSTANT, "5.1, 6.1.4")
-    exact = p.scalar("dt1_exact_zoh", "", "0: filter as printed in (6.2); 1: exact ZOH equivalent of (5.2)",
-                     float(dt1_exact_zoh), "6.1.4")
+    exact = p.flag("dt1_exact_zoh", "false: the D-T1 filter as printed in (6.2); true: the exact zero-order-hold "
+                   "equivalent of (5.2)", dt1_exact_zoh, "6.1.4")
     t = ca.SX.sym("t")
 
     delta = 2 * ca.pi / 2 ** bits
@@ -66,14 +72,9 @@ def sensor_law(Ts: float = W.TS, quantize_joints=(), offsets=None, velocity_filt
     ys = Signals("output")
     ys.vector("q_meas", N_Q, "rad", "measured joint angle")
     ys.vector("qd_meas", N_Q, "rad/s", "measured (filtered) joint velocity")
-    checks = [positive(T1, "T1"), (bits - 0.5, "encoder_bits must be at least 1"),
-              unit_interval(filt, "velocity_filter"), unit_interval(exact, "dt1_exact_zoh")]
-    checks += [unit_interval(qz[i], f"quantize[{i + 1}]") for i in range(N_Q)]
-    p_sym, p_vars, checks = prune_parameters(p, [y, xd_next], None, checks)
-    return DiscreteLaw(
-        name="Sensors", description="encoder quantization, calibration offsets, D-T1 velocity filter", Ts=Ts,
-        t=t, xd=xs.sym, u=u.sym, p=p_sym, w=ca.SX(0, 1), y=y, xd_next=xd_next, xd0=ca.SX(xs.starts()),
-        states=xs.vars, inputs=u.vars, outputs=ys.vars, parameters=p_vars, checks=checks, sources=p.sources)
+    checks = [positive(T1, "T1"), Range(expr=bits, name="encoder_bits", lo=1.0)]
+    return sampled_law("Sensors", "Sensor model: encoder quantization, calibration offsets and D-T1 velocity filter "
+                       "of the measured joint angles and velocities", Ts, t, xs, u, p, ys, y, xd_next, checks=checks)
 
 
 PRESETS = {

@@ -24,17 +24,20 @@ from fmu_build.model import kinematics as kin
 from fmu_build.model.parameters import ParameterSet, load_parameter_set
 
 from . import weights as W
-from .laws import DiscreteLaw, Signals, nonnegative, positive, prune_parameters
+from fmu_build.checks import nonnegative, positive
+from fmu_build.contract import INTEGER, Component, Signals
+
+from .laws import sampled_law
 
 N_Q = 9
 N_R = 7
 STATE_NAMES = ["n_switch", "e_prev", "has_prev"]
 
 
-def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: float = -1.0) -> DiscreteLaw:
+def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: float = -1.0) -> Component:
     pset = pset or load_parameter_set()
     u = Signals("input")
-    finished = u.scalar("finished", "", "1 when the swing-up trajectory is over (from the TVLQR)")
+    finished = u.flag("finished", "true once the swing-up trajectory is over (from the TVLQR)")
     q = u.vector("q_meas", N_Q, "rad", "measured joint angle")
     tau_su = u.vector("tau_su", N_R, "N.m", "torque of the swing-up TVLQR u_su")
     tau_cart = u.vector("tau_cart", N_R, "N.m", "torque of the cascade u_cart")
@@ -70,17 +73,13 @@ def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: 
     xd_next = ca.vertcat(ca.if_else(n >= 0, n + 1, -1), e, 1)
     ys = Signals("output")
     ys.vector("tau", N_R, "N.m", "joint torque to the plant (4.31)")
-    ys.scalar("enable", "", "1 from k_f + 1 on: enables the cascade (4.3)")
-    ys.scalar("phase", "", "0 swing-up, 1 fading, 2 cascade")
+    ys.flag("enable", "true from the sample after the switch k_f on: enables the cascade (4.3)")
+    ys.scalar("phase", "", "0 swing-up, 1 fading, 2 cascade", type=INTEGER)
     ys.scalar("fade", "", "fade weight of u_cart in (4.31)")
-    p_sym, p_vars, checks = prune_parameters(p, [y, xd_next], P, [positive(T_f, "T_f"),
-                                                                   positive(q_max, "q_switch_max"),
-                                                                   nonnegative(band, "r_y_band")])
-    return DiscreteLaw(
-        name="Supervisor", description="switching and fading between TVLQR and cascade (thesis 4.3)", Ts=Ts,
-        t=t, xd=xs.sym, u=u.sym, p=p_sym, w=ca.SX(0, 1), y=y, xd_next=xd_next,
-        xd0=ca.SX(xs.starts()), states=xs.vars, inputs=u.vars, outputs=ys.vars, parameters=p_vars,
-        checks=checks, sources=p.sources)
+    checks = [positive(T_f, "T_f"), positive(q_max, "q_switch_max"), nonnegative(band, "r_y_band")]
+    return sampled_law("Supervisor", "Supervisor: switches from the swing-up TVLQR to the cascade stabilizer and fades "
+                       "the joint torque between them (thesis 4.3)", Ts, t, xs, u, p, ys, y, xd_next, P=P,
+                       checks=checks)
 
 
 def reference_step(t: float, xd, u, prm: dict, r_y: float, r0_y: float, Ts: float = W.TS):

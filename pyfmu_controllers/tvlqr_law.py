@@ -22,7 +22,10 @@ import numpy as np
 from fmu_build.model import system
 from fmu_build.model.parameters import ParameterSet, Params, load_parameter_set
 
-from .laws import DiscreteLaw, Signals, nonnegative, prune_parameters, unit_interval
+from fmu_build.checks import nonnegative
+from fmu_build.contract import Component, Signals, Table
+
+from .laws import sampled_law
 from .weights import TS
 
 N_Q = 9
@@ -49,7 +52,7 @@ def robot_gravity(q, P: Params):
 
 
 def tvlqr_law(pset: ParameterSet | None = None, t1: float = 2.0, Ts: float = TS,
-              robot_gravity_compensated: bool = False) -> DiscreteLaw:
+              robot_gravity_compensated: bool = False) -> Component:
     """The TVLQR law; ``t1`` is the default of the end time of the swing-up trajectory."""
     pset = pset or load_parameter_set()
     u = Signals("input")
@@ -62,8 +65,8 @@ def tvlqr_law(pset: ParameterSet | None = None, t1: float = 2.0, Ts: float = TS,
     K = w.matrix("K", N_U, N_X, "", "TVLQR gain K_su (4.2b)")
     p = Signals("parameter")
     t1_ = p.scalar("t1", "s", "end time of the swing-up trajectory (finished = t >= t1)", t1, "trajectory")
-    cg = p.scalar("robot_gravity_compensated", "", "1: subtract the robot gravity g_r (the robot controller "
-                  "adds it, 6.1.2); 0: full torque (simulation)", float(robot_gravity_compensated), "6.1.2")
+    cg = p.flag("robot_gravity_compensated", "true: subtract the robot gravity g_r (the robot controller "
+                "adds it, 6.1.2); false: full torque (simulation)", robot_gravity_compensated, "6.1.2")
     P = p.add_model_parameters(pset)
     t = ca.SX.sym("t")
 
@@ -75,15 +78,11 @@ def tvlqr_law(pset: ParameterSet | None = None, t1: float = 2.0, Ts: float = TS,
     ys = Signals("output")
     ys.vector("tau", N_U, "N.m", "joint torque u_su (4.8a)")
     ys.vector("u_lqr", N_U, "N.m", "LQR part u_LQR,su = K (x - x_d) (4.8b)")
-    ys.scalar("finished", "", "1 when the swing-up trajectory is over (t >= t1), signal to the supervisor (4.3)")
-    p_sym, p_vars, checks = prune_parameters(p, [y], P, [nonnegative(t1_, "t1"),
-                                                        unit_interval(cg, "robot_gravity_compensated")])
-    return DiscreteLaw(
-        name="TVLQR", description="time-variant LQR along the swing-up trajectory (thesis 4.1, 4.8)", Ts=Ts,
-        t=t, xd=ca.SX(0, 1), u=u.sym, p=p_sym, w=w.sym, y=y, xd_next=ca.SX(0, 1), xd0=ca.SX(0, 1),
-        states=[], inputs=u.vars, outputs=ys.vars, parameters=p_vars, table_columns=w.vars, checks=checks,
-        sources={**p.sources},
-        notes=["table row k = clamp(round(t / Ts), 0, N-1): [q_d, qd_d, tau_d, K row-major]"])
+    ys.flag("finished", "true once the swing-up trajectory is over (t >= t1), signal to the supervisor (4.3)")
+    return sampled_law("TVLQR", "Time-variant LQR along the swing-up trajectory (thesis 4.1, 4.8)", Ts, t,
+                       Signals("state"), u, p, ys, y, ca.SX(0, 1), P=P, checks=[nonnegative(t1_, "t1")],
+                       table=Table(w.sym, w.vars, per_sample=True),
+                       notes=["table row k = clamp(round(t / Ts), 0, N-1): [q_d, qd_d, tau_d, K row-major]"])
 
 
 def table_column_names() -> list[str]:

@@ -14,7 +14,7 @@ def project_fmus():
     """Every project FMU, built once into build/fmus (cached by hash, like `cosim build`)."""
     from pathlib import Path
 
-    from fmu_build.build import build_all
+    from fmu_catalog.build import build_all
 
     out = Path(__file__).resolve().parents[1] / "build" / "fmus"
     build_all(out)

@@ -45,7 +45,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from fmu_build.codegen import (RUNTIME_DIR, RUNTIME_HEADERS, RUNTIME_SOURCES, _c_double,
-                               _c_string, _cmakelists)
+                               _c_string, _cmakelists, variables_c)
 from fmu_build.compile import compile_shared_library, find_compiler
 from fmu_build.errors import BuildError
 from fmu_build.fmu import _platform
@@ -60,6 +60,7 @@ COMPOSITE_FILES = ["composite.c", "composite.h", "composite_rename.h"]
 # runtime.h functions fmi2.c may call on the composite instance unchanged; everything else
 # it calls must be renamed to the composite layer (composite_rename.h)
 GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "rt_n_vr",
+                      "rt_var_type", "rt_type_name", "rt_find_kind", "rt_kind_var_name",
                       "rt_n_der", "rt_category_names", "rt_invalidate", "rt_state_size",
                       "rt_state_write", "rt_state_check", "rt_model_info",
                       # bookkeeping on the instance itself (the fused one's own h and states)
@@ -123,20 +124,20 @@ def _read_member(name: str, resolved: ResolvedScenario) -> Member | str:
                    if n.startswith("resources/")})
     n_der = nx if kind == "CONTINUOUS" else 0
     blocks = [("x", nx), ("dx", n_der), ("u", nu), ("y", ny), ("p", np_), ("step", 1)]
-    by_vr = {v.valueReference: v.name for v in info.md.modelVariables if v.type == "Real"}
+    by_vr = {v.valueReference: v.name for v in info.md.modelVariables}
     vr = 1
     for b, n in blocks:
         member.names[b] = []
         for i in range(n):
             vname = by_vr.get(vr)
             if vname is None:
-                return f"{path.name}: modelDescription.xml has no Real variable with value " \
+                return f"{path.name}: modelDescription.xml has no variable with value " \
                        f"reference {vr} (block {b}): not this runtime's layout"
             member.block[vname] = (b, i)
             member.names[b].append(vname)
             vr += 1
     if len(by_vr) != vr:
-        return f"{path.name}: {len(by_vr)} Real variables, the runtime layout has {vr}"
+        return f"{path.name}: {len(by_vr)} variables, the runtime layout has {vr}"
     return member
 
 
@@ -310,36 +311,47 @@ def model_description(resolved: ResolvedScenario, fu: Fusion, ident: str,
     def unit(k, name):
         return resolved.unit(fu.members[k].name, name)
 
+    def typed(k, name, start=None, variability=None):
+        """The type element's attributes and type of a member variable: units for Reals only,
+        Boolean starts as true/false; the variability an FMI 2 non-Real may have."""
+        t = var(k, name).type
+        attr = _unit_attr(unit(k, name)) if t == "Real" else ""
+        if start is not None:
+            attr += f' start="{_start_text(t, start)}"'
+        if variability == "continuous" and t != "Real":
+            variability = "discrete"
+        return attr, t, variability
+
     for i, (k, n) in enumerate(fu.states):
         v = var(k, n)
         vr = L["x"] + i
         if v.causality == "output":
-            attrs = ' causality="output" variability="continuous" initial="calculated"'
+            attr, t, variability = typed(k, n, variability="continuous")
+            attrs = f' causality="output" variability="{variability}" initial="calculated"'
             output_index.append((vr + 1, sorted(L["u"] + 1 + j for j in deps[(k, n)])))
         else:
+            attr, t, _ = typed(k, n)
             attrs = f' causality="local" variability="{v.variability}" initial="calculated"'
-        sv.append(_scalar(fu.qualified(k, n), vr, desc(k, n), attrs, _unit_attr(unit(k, n))))
+        sv.append(_scalar(fu.qualified(k, n), vr, desc(k, n), attrs, attr, t))
         units.append(unit(k, n))
     for i, (k, n) in enumerate(fu.inputs):
-        start = _start(resolved, fu.members[k], n)
+        attr, t, variability = typed(k, n, _start(resolved, fu.members[k], n), "continuous")
         sv.append(_scalar(fu.qualified(k, n), L["u"] + i, desc(k, n),
-                          ' causality="input" variability="continuous"',
-                          f'{_unit_attr(unit(k, n))} start="{start!r}"'))
+                          f' causality="input" variability="{variability}"', attr, t))
         units.append(unit(k, n))
     for i, (k, n, b) in enumerate(fu.outputs):
         vr = L["y"] + i
-        variability = var(k, n).variability if b == "y" else "continuous"
+        attr, t, variability = typed(k, n, variability=var(k, n).variability if b == "y" else "continuous")
         d = desc(k, n) if b == "y" else f"{desc(k, n)} (input, connected inside)"
         sv.append(_scalar(fu.qualified(k, n), vr, d,
                           f' causality="output" variability="{variability}" initial="calculated"',
-                          _unit_attr(unit(k, n))))
+                          attr, t))
         units.append(unit(k, n))
         output_index.append((vr + 1, sorted(L["u"] + 1 + j for j in deps[(k, n)])))
     for i, (k, n) in enumerate(fu.params):
-        start = _start(resolved, fu.members[k], n)
+        attr, t, _ = typed(k, n, _start(resolved, fu.members[k], n))
         sv.append(_scalar(fu.qualified(k, n), L["p"] + i, desc(k, n),
-                          ' causality="parameter" variability="fixed" initial="exact"',
-                          f'{_unit_attr(unit(k, n))} start="{start!r}"'))
+                          ' causality="parameter" variability="fixed" initial="exact"', attr, t))
         units.append(unit(k, n))
     sv.append(_scalar("Ts", L["step"], "Fused communication step: at every multiple of it the "
                       "components exchange values in the scenario's Gauss-Seidel order and step",
@@ -371,6 +383,31 @@ def model_description(resolved: ResolvedScenario, fu: Fusion, ident: str,
     return re.sub(r'generationTool="[^"]*"', f'generationTool="{tool}"', xml, count=1)
 
 
+def _start_text(type_: str, value: float) -> str:
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    if type_ == "Integer":
+        return str(int(value))
+    return repr(float(value))
+
+
+def variable_rows(fu: Fusion) -> list[SimpleNamespace]:
+    """The fused FMU's variable table (vr order: time, states, inputs, outputs, parameters,
+    Ts), as rows ``vr, kind, index, name, type`` for :func:`fmu_build.codegen.variables_c`;
+    the types are the members' (a Boolean stays a Boolean in the fused FMU)."""
+    def var_type(k, n):
+        return fu.members[k].info.variables[n].type
+
+    rows = [("time", 0, "time", "Real")]
+    rows += [("state", i, fu.qualified(k, n), var_type(k, n)) for i, (k, n) in enumerate(fu.states)]
+    rows += [("input", i, fu.qualified(k, n), var_type(k, n)) for i, (k, n) in enumerate(fu.inputs)]
+    rows += [("output", i, fu.qualified(k, n), var_type(k, n)) for i, (k, n, _) in enumerate(fu.outputs)]
+    rows += [("parameter", i, fu.qualified(k, n), var_type(k, n)) for i, (k, n) in enumerate(fu.params)]
+    rows += [("step", 0, "Ts", "Real")]
+    return [SimpleNamespace(vr=vr, kind=kind, index=i, name=name, type=t)
+            for vr, (kind, i, name, t) in enumerate(rows)]
+
+
 def _xml_attr(s: str) -> str:
     return s.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;")
 
@@ -378,11 +415,8 @@ def _xml_attr(s: str) -> str:
 def fused_model_c(fu: Fusion, ident: str, resolved: ResolvedScenario) -> str:
     """The composite model table, the component table and the exchange."""
     L = _layout(fu)
-    names = ["time"] + [fu.qualified(k, n) for k, n in fu.states] \
-        + [fu.qualified(k, n) for k, n in fu.inputs] \
-        + [fu.qualified(k, n) for k, n, _ in fu.outputs] \
-        + [fu.qualified(k, n) for k, n in fu.params] + ["Ts"]
-    assert len(names) == L["step"] + 1
+    rows = variable_rows(fu)
+    assert len(rows) == L["step"] + 1
     idents = list(dict.fromkeys(m.ident for m in fu.members))
     p_start = [_c_double(_start(resolved, fu.members[k], n)) for k, n in fu.params]
     u_start = [_c_double(_start(resolved, fu.members[k], n)) for k, n in fu.inputs]
@@ -435,7 +469,7 @@ def fused_model_c(fu: Fusion, ident: str, resolved: ResolvedScenario) -> str:
 
 {chr(10).join(f"extern const rt_model rt_model_info_{i};" for i in idents)}
 
-{arr("char* const", "names", [_c_string(n) for n in names])}
+{variables_c(rows)}
 {arr("double", "p_start", p_start)}
 {arr("double", "u_start", u_start)}
 /* designated: fields a newer model.h adds are zero (no functions, no data table) */
@@ -445,7 +479,7 @@ const rt_model rt_model_info = {{
     .kind = RT_DISCRETE,
     .nx = {len(fu.states)}, .nu = {len(fu.inputs)}, .ny = {len(fu.outputs)},
     .np = {len(fu.params)}, .nc = 0,
-    .names = names,
+    .variables = variables, .n_variables = {len(rows)},
     .p_start = {"p_start" if p_start else "0"},
     .u_start = {"u_start" if u_start else "0"},
     .step_start = {_c_double(fu.step)}

@@ -18,6 +18,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from fmu_build.checks import POSITIVE, Check, PositiveDefinite, Range, conditions, nonnegative, positive
+
 DATA_DIR = Path(__file__).parent / "data"
 N_BODIES = 9
 N_ROBOT = 7
@@ -110,32 +112,31 @@ def symbolic() -> tuple[ca.SX, Params]:
     return p, unflatten(ca.vertsplit(p))
 
 
-def validity_conditions(P: Params) -> list[tuple[object, str]]:
-    """Conditions ``expr > 0`` that make a parameter set physical, with the offending name.
+def validity_conditions(P: Params) -> list[Check]:
+    """The checks that make a parameter set physical (:mod:`fmu_build.checks`): ranges of the
+    scalar parameters (which the FMUs also declare as min/max), positive definite inertia
+    tensors and the triangle inequality of each body.
 
     Works on floats and on SX (the FMUs evaluate the same list at initialization).
     """
-    conds = [(P.g, "g must be positive")]
-    conds += [(P.d[k], f"d[{k+1}] must be positive (a link length the kinematics needs)") for k in range(5)]
+    conds: list[Check] = [positive(P.g, "g")]
+    conds += [Range(expr=P.d[k], name=f"d[{k+1}]", lo=POSITIVE,
+                    message=f"d[{k+1}] must be positive (a link length the kinematics needs)") for k in range(5)]
     for i in range(N_BODIES):
         n = i + 1
         xx, yy, zz, xy, xz, yz = P.inertia[i]
-        conds.append((P.m[i], f"m[{n}] must be positive"))
-        # Sylvester's criterion: leading principal minors of the inertia tensor.
-        conds.append((xx, f"I[{n},1..6] must be positive definite (I[{n},1] = Ixx > 0)"))
-        conds.append((xx * yy - xy * xy, f"I[{n},1..6] must be positive definite (Ixx Iyy - Ixy^2 > 0)"))
-        det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
-        conds.append((det, f"I[{n},1..6] must be positive definite (det > 0)"))
+        conds.append(positive(P.m[i], f"m[{n}]"))
+        conds.append(PositiveDefinite(name=f"the inertia tensor I[{n},1..6] of body {n}", matrix=P.inertia_matrix(i),
+                                      minor_names=("Ixx", "Ixx Iyy - Ixy^2", "det I")))
         # Triangle inequality (a real mass distribution): Ixx + Iyy >= Izz etc., in any frame.
-        tol = 1e-12
-        conds.append((xx + yy - zz + tol, f"I[{n},1..6] violates the triangle inequality Ixx + Iyy >= Izz"))
-        conds.append((yy + zz - xx + tol, f"I[{n},1..6] violates the triangle inequality Iyy + Izz >= Ixx"))
-        conds.append((zz + xx - yy + tol, f"I[{n},1..6] violates the triangle inequality Izz + Ixx >= Iyy"))
-    conds += [(P.K[j], f"K[{j+1}] must be positive") for j in range(N_ROBOT)]
-    conds += [(P.B[j], f"B[{j+1}] must be positive") for j in range(N_ROBOT)]
-    conds += [(P.fv[j] + 1e-300, f"fv[{j+1}] must not be negative") for j in range(N_BODIES)]
-    conds += [(P.fc[j] + 1e-300, f"fc[{j+1}] must not be negative") for j in range(N_BODIES)]
-    conds.append((P.fc_eps, "fc_eps must be positive"))
+        conds.append(Check(xx + yy - zz, f"I[{n},1..6] violates the triangle inequality Ixx + Iyy >= Izz", strict=False))
+        conds.append(Check(yy + zz - xx, f"I[{n},1..6] violates the triangle inequality Iyy + Izz >= Ixx", strict=False))
+        conds.append(Check(zz + xx - yy, f"I[{n},1..6] violates the triangle inequality Izz + Ixx >= Iyy", strict=False))
+    conds += [positive(P.K[j], f"K[{j+1}]") for j in range(N_ROBOT)]
+    conds += [positive(P.B[j], f"B[{j+1}]") for j in range(N_ROBOT)]
+    conds += [nonnegative(P.fv[j], f"fv[{j+1}]") for j in range(N_BODIES)]
+    conds += [nonnegative(P.fc[j], f"fc[{j+1}]") for j in range(N_BODIES)]
+    conds.append(positive(P.fc_eps, "fc_eps"))
     return conds
 
 
@@ -144,7 +145,7 @@ def check_params(P: Params) -> None:
     for (name, _, _), value in zip(parameter_layout(), flatten(P)):
         if not math.isfinite(float(value)):
             raise ValueError(f"parameter {name} = {value} is not finite")
-    for expr, message in validity_conditions(P):
+    for expr, message in conditions(validity_conditions(P)):
         if not float(expr) > 0:
             raise ValueError(f"{message} (value = {float(expr):.6g})")
 

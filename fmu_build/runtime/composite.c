@@ -175,7 +175,7 @@ int cx_check_parameters(rt_instance* S) {
             r = S->h / s->h;
             if (fabs(r - floor(r + 0.5)) > 1e-9 * r || r < 0.5) {
                 LOG_ERR(S, "the fused step Ts = %g s is not a multiple of %s.%s = %g s", S->h,
-                        cx_components[k].name, rt_var_name(s->m, rt_n_vr(s->m) - 1), s->h);
+                        cx_components[k].name, rt_kind_var_name(s->m, V_STEP, 0), s->h);
                 return RT_ERROR;
             }
         }

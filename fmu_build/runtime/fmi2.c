@@ -260,56 +260,92 @@ static fmi2Status status_of(rt_instance* S, int status) {
     return fail(S);
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
+/* The value of element k of a typed value array as the double the instance stores (Booleans
+ * 0.0 / 1.0, Integers whole numbers). */
+static double value_at(const void* values, int type, size_t k) {
+    if (type == RT_BOOLEAN) return ((const fmi2Boolean*)values)[k] ? 1.0 : 0.0;
+    if (type == RT_INTEGER) return (double)((const fmi2Integer*)values)[k];
+    return ((const fmi2Real*)values)[k];
+}
+
+/* Every value reference of a get/set call must be a variable of the function's type (the
+ * type column of the model's variable table). */
+static int check_type(rt_instance* S, const char* fname, fmi2ValueReference vr, int type) {
+    int i, have = rt_var_type(S->m, vr);
+    if (rt_classify(S->m, vr, &i) == V_UNKNOWN) {
+        rt_log(S, RT_ERROR, LOG_ERROR, "%s: unknown value reference %u", fname, (unsigned)vr);
+        return RT_ERROR;
+    }
+    if (have != type) {
+        rt_log(S, RT_ERROR, LOG_ERROR, "%s: %s (vr %u) is a%s %s variable, not %s", fname,
+               rt_var_name(S->m, vr), (unsigned)vr, have == RT_INTEGER ? "n" : "",
+               rt_type_name(have), rt_type_name(type));
+        return RT_ERROR;
+    }
+    return RT_OK;
+}
+
+/* fmi2GetReal/Integer/Boolean: the stored double of each variable, converted to the type. */
+static fmi2Status get_values(rt_instance* S, const char* fname, const fmi2ValueReference vr[],
+                             size_t nvr, void* value, int type) {
     size_t k;
-    int i, st;
-    BEGIN(fmi2GetReal, READABLE, ANY_TYPE)
-    if (nvr == 0) return fmi2OK;
-    NOT_NULL(vr, "fmi2GetReal")
-    NOT_NULL(value, "fmi2GetReal")
+    int st;
+    double d;
     for (k = 0; k < nvr; k++) {
-        if (rt_classify(S->m, vr[k], &i) == V_UNKNOWN)
-            return ERR(S, "fmi2GetReal: unknown value reference %u", (unsigned)vr[k]);
-        st = rt_get_real(S, vr[k], &value[k]);
+        if (check_type(S, fname, vr[k], type) != RT_OK) return fail(S);
+        st = rt_get_real(S, vr[k], &d);
         if (st != RT_OK) return status_of(S, st);
+        if (type == RT_REAL) {
+            ((fmi2Real*)value)[k] = d;
+        } else if (type == RT_BOOLEAN) {
+            ((fmi2Boolean*)value)[k] = d != 0.0 ? fmi2True : fmi2False;
+        } else {
+            if (!(d >= -2147483648.0 && d <= 2147483647.0) || d != floor(d))
+                return ERR(S, "%s: %s (vr %u) = %g is not a 32-bit integer", fname,
+                           rt_var_name(S->m, vr[k]), (unsigned)vr[k], d);
+            ((fmi2Integer*)value)[k] = (fmi2Integer)d;
+        }
     }
     return fmi2OK;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
+/* fmi2SetReal/Integer/Boolean: everything is checked first so that a rejected call changes
+ * nothing; then the values are stored as doubles. */
+static fmi2Status set_values(rt_instance* S, const char* fname, const fmi2ValueReference vr[],
+                             size_t nvr, const void* value, int type) {
     size_t k;
     int i;
-    BEGIN(fmi2SetReal, WRITABLE, ANY_TYPE)
-    if (nvr == 0) return fmi2OK;
-    NOT_NULL(vr, "fmi2SetReal")
-    NOT_NULL(value, "fmi2SetReal")
-    /* check everything first so that a rejected call changes nothing */
     for (k = 0; k < nvr; k++) {
         rt_var_kind kind = rt_classify(S->m, vr[k], &i);
         const char* name = rt_var_name(S->m, vr[k]);
-        if (kind == V_UNKNOWN)
-            return ERR(S, "fmi2SetReal: unknown value reference %u", (unsigned)vr[k]);
+        double v;
+        if (check_type(S, fname, vr[k], type) != RT_OK) return fail(S);
         if (kind != V_U && kind != V_P && kind != V_STEP)
-            return ERR(S, "fmi2SetReal: %s (vr %u) is %s and cannot be set", name,
+            return ERR(S, "%s: %s (vr %u) is %s and cannot be set", fname, name,
                        (unsigned)vr[k], kind_name(kind));
-        if (!isfinite(value[k]))
-            return ERR(S, "fmi2SetReal: %s = %g (vr %u) is not finite", name, value[k],
-                       (unsigned)vr[k]);
+        if (type == RT_BOOLEAN) {
+            fmi2Boolean b = ((const fmi2Boolean*)value)[k];
+            if (b != fmi2True && b != fmi2False)
+                return ERR(S, "%s: %s = %d (vr %u) is neither fmi2True (1) nor fmi2False (0)",
+                           fname, name, (int)b, (unsigned)vr[k]);
+        }
+        v = value_at(value, type, k);
+        if (!isfinite(v))
+            return ERR(S, "%s: %s = %g (vr %u) is not finite", fname, name, v, (unsigned)vr[k]);
         if (kind != V_U && !(S->mode & (M_INSTANTIATED | M_INIT)))
-            return ERR(S, "fmi2SetReal: parameter %s (vr %u) is fixed and cannot be set in %s",
+            return ERR(S, "%s: parameter %s (vr %u) is fixed and cannot be set in %s", fname,
                        name, (unsigned)vr[k], rt_mode_name(S->mode));
-        if (kind == V_STEP && rt_check_step(S, value[k]) != RT_OK) return fail(S);
+        if (kind == V_STEP && rt_check_step(S, v) != RT_OK) return fail(S);
     }
     for (k = 0; k < nvr; k++) {
+        double v = value_at(value, type, k);
         switch (rt_classify(S->m, vr[k], &i)) {
-        case V_U: S->u[i] = value[k]; break;
+        case V_U: S->u[i] = v; break;
         case V_P:
-            S->p[i] = value[k];
+            S->p[i] = v;
             S->x0_pending = 1;
             break;
-        case V_STEP: S->h = value[k]; break;
+        case V_STEP: S->h = v; break;
         default: break;
         }
     }
@@ -317,7 +353,43 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
-/* No Integer/Boolean/String variables: any value reference is unknown. */
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    BEGIN(fmi2GetReal, READABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2GetReal")
+    NOT_NULL(value, "fmi2GetReal")
+    return get_values(S, "fmi2GetReal", vr, nvr, value, RT_REAL);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    BEGIN(fmi2SetReal, WRITABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2SetReal")
+    NOT_NULL(value, "fmi2SetReal")
+    return set_values(S, "fmi2SetReal", vr, nvr, value, RT_REAL);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    BEGIN(fmi2GetInteger, READABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2GetInteger")
+    NOT_NULL(value, "fmi2GetInteger")
+    return get_values(S, "fmi2GetInteger", vr, nvr, value, RT_INTEGER);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    BEGIN(fmi2GetBoolean, READABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2GetBoolean")
+    NOT_NULL(value, "fmi2GetBoolean")
+    return get_values(S, "fmi2GetBoolean", vr, nvr, value, RT_BOOLEAN);
+}
+
+/* No String variables: any value reference is unknown. */
 #define NO_VARIABLES(F, MASK)                                                            \
     BEGIN(F, MASK, ANY_TYPE)                                                             \
     if (nvr == 0) return fmi2OK;                                                         \
@@ -326,16 +398,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return ERR(S, "%s: unknown value reference %u (the model has no variables of this type)", \
                #F, (unsigned)vr[0]);
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    NO_VARIABLES(fmi2GetInteger, READABLE)
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    NO_VARIABLES(fmi2GetBoolean, READABLE)
-}
-
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     NO_VARIABLES(fmi2GetString, READABLE)
@@ -343,12 +405,20 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-    NO_VARIABLES(fmi2SetInteger, WRITABLE)
+    BEGIN(fmi2SetInteger, WRITABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2SetInteger")
+    NOT_NULL(value, "fmi2SetInteger")
+    return set_values(S, "fmi2SetInteger", vr, nvr, value, RT_INTEGER);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    NO_VARIABLES(fmi2SetBoolean, WRITABLE)
+    BEGIN(fmi2SetBoolean, WRITABLE, ANY_TYPE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL(vr, "fmi2SetBoolean")
+    NOT_NULL(value, "fmi2SetBoolean")
+    return set_values(S, "fmi2SetBoolean", vr, nvr, value, RT_BOOLEAN);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -550,7 +620,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
     NOT_NULL(x, "fmi2SetContinuousStates")
     for (k = 0; k < nx; k++)
         if (!isfinite(x[k]))
-            return ERR(S, "fmi2SetContinuousStates: %s = %g is not finite", S->m->names[1 + k],
+            return ERR(S, "fmi2SetContinuousStates: %s = %g is not finite", rt_kind_var_name(S->m, V_X, (int)k),
                        x[k]);
     memcpy(S->x, x, nx * sizeof(double));
     rt_invalidate(S);

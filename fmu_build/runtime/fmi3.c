@@ -804,7 +804,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[],
     NOT_NULL(x, "fmi3SetContinuousStates")
     for (k = 0; k < nx; k++)
         if (!isfinite(x[k]))
-            return ERR(S, "fmi3SetContinuousStates: %s = %g is not finite", S->m->names[1 + k],
+            return ERR(S, "fmi3SetContinuousStates: %s = %g is not finite", rt_kind_var_name(S->m, V_X, (int)k),
                        x[k]);
     memcpy(S->x, x, nx * sizeof(double));
     rt_invalidate(S);

@@ -1,8 +1,10 @@
 /* The only contract between a generated model (model.c + CasADi C) and the generic runtime.
  *
  * The generated model.c defines one constant table `rt_model_info`; the runtime never
- * includes generated headers.  Value references follow a fixed layout derived from the
- * sizes (see rt_vr_* in runtime.h), which fmu_build/model_description.py mirrors in modelDescription.xml.
+ * includes generated headers.  What a value reference is (kind, index into the instance's
+ * arrays, type, name) is the generated table `variables` (one row per FMU variable), rendered
+ * from the same compiled variable table as modelDescription.xml
+ * (fmu_build.contract.variable_table); the runtime only looks it up.
  */
 #ifndef SIP_MODEL_H
 #define SIP_MODEL_H
@@ -21,6 +23,23 @@ typedef struct {
 
 enum { RT_CONTINUOUS = 0, RT_DISCRETE = 1 };
 
+/* What a value reference refers to (the kind column of the variable table). */
+typedef enum { V_UNKNOWN = 0, V_TIME, V_X, V_DX, V_U, V_Y, V_P, V_STEP } rt_var_kind;
+
+/* Type of a variable as the importer sees it; the instance stores every value as a double
+ * (Booleans 0.0 / 1.0, Integers whole numbers). */
+enum { RT_REAL = 0, RT_INTEGER = 1, RT_BOOLEAN = 2 };
+
+/* One FMU variable: vr, kind (rt_var_kind), type (RT_REAL...), index into the instance's
+ * array of its kind (x, xdot, u, y, p; 0 for time and the step), name. */
+typedef struct {
+    unsigned vr;
+    unsigned char kind;
+    unsigned char type;
+    int index;
+    const char* name;
+} rt_variable;
+
 typedef struct {
     const char* model_identifier;
     const char* guid;
@@ -28,7 +47,8 @@ typedef struct {
     int nx;           /* continuous states, or discrete states for RT_DISCRETE */
     int nu, ny, np;   /* inputs, non-state outputs, parameters (CasADi p) */
     int nc;           /* parameter checks */
-    const char* const* names;          /* variable name for each value reference */
+    const rt_variable* variables;      /* every variable, in value-reference order */
+    unsigned n_variables;
     const double* p_start;             /* np default parameter values (NULL if np == 0) */
     const double* u_start;             /* nu input start values (NULL if nu == 0) */
     const char* const* check_messages; /* nc messages (NULL if nc == 0) */

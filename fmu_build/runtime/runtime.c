@@ -14,36 +14,53 @@ const char* const rt_category_names[RT_N_CATEGORIES] = {
 
 int rt_n_der(const rt_model* m) { return m->kind == RT_CONTINUOUS ? m->nx : 0; }
 
-unsigned rt_n_vr(const rt_model* m) {
-    return (unsigned)(1 + m->nx + rt_n_der(m) + m->nu + m->ny + m->np + 1);
+unsigned rt_n_vr(const rt_model* m) { return m->n_variables; }
+
+/* The generated table is in value-reference order (row vr has vr), so the lookup is direct;
+ * the scan is for a table that is not (none is generated so). */
+static const rt_variable* find_vr(const rt_model* m, unsigned vr) {
+    unsigned k;
+    if (vr < m->n_variables && m->variables[vr].vr == vr) return &m->variables[vr];
+    for (k = 0; k < m->n_variables; k++)
+        if (m->variables[k].vr == vr) return &m->variables[k];
+    return 0;
 }
 
 rt_var_kind rt_classify(const rt_model* m, unsigned vr, int* index) {
-    unsigned b = 0;
-    unsigned sizes[6];
-    static const rt_var_kind kinds[6] = {V_X, V_DX, V_U, V_Y, V_P, V_STEP};
-    int i;
-    sizes[0] = (unsigned)m->nx;
-    sizes[1] = (unsigned)rt_n_der(m);
-    sizes[2] = (unsigned)m->nu;
-    sizes[3] = (unsigned)m->ny;
-    sizes[4] = (unsigned)m->np;
-    sizes[5] = 1;
-    *index = 0;
-    if (vr == 0) return V_TIME;
-    b = 1;
-    for (i = 0; i < 6; i++) {
-        if (vr < b + sizes[i]) {
-            *index = (int)(vr - b);
-            return kinds[i];
-        }
-        b += sizes[i];
-    }
-    return V_UNKNOWN;
+    const rt_variable* v = find_vr(m, vr);
+    *index = v ? v->index : 0;
+    return v ? (rt_var_kind)v->kind : V_UNKNOWN;
 }
 
 const char* rt_var_name(const rt_model* m, unsigned vr) {
-    return vr < rt_n_vr(m) ? m->names[vr] : "?";
+    const rt_variable* v = find_vr(m, vr);
+    return v ? v->name : "?";
+}
+
+int rt_var_type(const rt_model* m, unsigned vr) {
+    const rt_variable* v = find_vr(m, vr);
+    return v ? (int)v->type : -1;
+}
+
+const char* rt_type_name(int type) {
+    switch (type) {
+    case RT_REAL: return "Real";
+    case RT_INTEGER: return "Integer";
+    case RT_BOOLEAN: return "Boolean";
+    default: return "unknown";
+    }
+}
+
+const rt_variable* rt_find_kind(const rt_model* m, rt_var_kind kind, int index) {
+    unsigned k;
+    for (k = 0; k < m->n_variables; k++)
+        if (m->variables[k].kind == kind && m->variables[k].index == index) return &m->variables[k];
+    return 0;
+}
+
+const char* rt_kind_var_name(const rt_model* m, rt_var_kind kind, int index) {
+    const rt_variable* v = rt_find_kind(m, kind, index);
+    return v ? v->name : "?";
 }
 
 const char* rt_mode_name(int mode) {
@@ -343,7 +360,7 @@ int rt_ensure_x0(rt_instance* S) {
     if (call(S, &S->m->x0, "x0", 1, in, 1, out) != RT_OK) return RT_ERROR;
     for (i = 0; i < S->m->nx; i++) {
         if (!isfinite(S->x[i])) { /* x0 stays pending: x is never used or saved as valid */
-            LOG_ERR(S, "initial value of state %s is not finite (value = %g)", S->m->names[1 + i],
+            LOG_ERR(S, "initial value of state %s is not finite (value = %g)", rt_kind_var_name(S->m, V_X, i),
                     S->x[i]);
             return RT_ERROR;
         }
@@ -358,10 +375,9 @@ int rt_check_parameters(rt_instance* S) {
     const double* in[1];
     double* out[1];
     int i;
-    unsigned step_vr = rt_n_vr(m) - 1;
     for (i = 0; i < m->np; i++) {
         if (!isfinite(S->p[i])) {
-            LOG_ERR(S, "parameter %s is not finite (value = %g)", m->names[step_vr - m->np + i],
+            LOG_ERR(S, "parameter %s is not finite (value = %g)", rt_kind_var_name(m, V_P, i),
                     S->p[i]);
             return RT_ERROR;
         }
@@ -385,7 +401,7 @@ static int step_in_range(double h) { return isfinite(h) && h >= RT_MIN_STEP; }
 int rt_check_step(rt_instance* S, double h) {
     if (step_in_range(h)) return RT_OK;
     LOG_ERR(S, "%s must be positive and finite, at least %g s (value = %g)",
-            S->m->names[rt_n_vr(S->m) - 1], RT_MIN_STEP, h);
+            rt_kind_var_name(S->m, V_STEP, 0), RT_MIN_STEP, h);
     return RT_ERROR;
 }
 
@@ -468,7 +484,7 @@ static int check_states(rt_instance* S) {
     int i;
     for (i = 0; i < S->m->nx; i++) {
         if (!isfinite(S->x[i])) {
-            LOG_ERR(S, "state %s became non-finite (value = %g) at t = %.17g", S->m->names[1 + i],
+            LOG_ERR(S, "state %s became non-finite (value = %g) at t = %.17g", rt_kind_var_name(S->m, V_X, i),
                     S->x[i], S->t);
             return RT_ERROR;
         }
@@ -523,13 +539,13 @@ static int sample(rt_instance* S, double t0, double H) {
     if (!(r < (double)RT_MAX_SAMPLES + 0.5)) {
         LOG_ERR(S, "communication step %g s needs %.3g samples of %s = %g s, more than the cap "
                 "of %d samples per step: refused (use shorter steps)", H, r,
-                m->names[rt_n_vr(m) - 1], S->h, RT_MAX_SAMPLES);
+                rt_kind_var_name(m, V_STEP, 0), S->h, RT_MAX_SAMPLES);
         return RT_ERROR;
     }
     n = (long long)floor(r + 0.5);
     if (n < 1 || fabs(r - (double)n) > 1e-9 * (double)n) {
         LOG_ERR(S, "communication step %g s is not a multiple of the sample time %s = %g s", H,
-                m->names[rt_n_vr(m) - 1], S->h);
+                rt_kind_var_name(m, V_STEP, 0), S->h);
         return RT_ERROR;
     }
     in[0] = S->x;
@@ -771,16 +787,16 @@ int rt_state_check(rt_instance* S, const void* buffer, size_t size) {
     }
     if (!step_in_range(step)) {
         LOG_ERR(S, "FMU state has %s = %g, outside the allowed range (finite, at least %g s)",
-                m->names[rt_n_vr(m) - 1], step, RT_MIN_STEP);
+                rt_kind_var_name(m, V_STEP, 0), step, RT_MIN_STEP);
         return RT_ERROR;
     }
     for (i = h.x0_pending ? first_u : first_x; i < end; i++) { /* a pending x is recomputed */
         double v = payload(buffer, i);
         if (!isfinite(v)) {
-            unsigned vr = i < first_u ? 1 + (i - first_x)
-                        : i < first_u + (unsigned)m->nu ? 1 + (unsigned)(m->nx + rt_n_der(m)) + (i - first_u)
-                        : rt_n_vr(m) - 1 - (unsigned)m->np + (i - first_u - (unsigned)m->nu);
-            LOG_ERR(S, "FMU state has %s = %g, which is not finite", rt_var_name(m, vr), v);
+            const char* name = i < first_u ? rt_kind_var_name(m, V_X, (int)(i - first_x))
+                             : i < first_u + (unsigned)m->nu ? rt_kind_var_name(m, V_U, (int)(i - first_u))
+                             : rt_kind_var_name(m, V_P, (int)(i - first_u - (unsigned)m->nu));
+            LOG_ERR(S, "FMU state has %s = %g, which is not finite", name, v);
             return RT_ERROR;
         }
     }

@@ -41,8 +41,7 @@ extern const char* const rt_category_names[RT_N_CATEGORIES];
 #define RT_MAX_SAMPLES 1000000  /* samples per DoStep (discrete models) */
 #define RT_MIN_STEP 1e-9        /* smallest h_int or Ts in s */
 
-/* What a value reference refers to. */
-typedef enum { V_UNKNOWN, V_TIME, V_X, V_DX, V_U, V_Y, V_P, V_STEP } rt_var_kind;
+/* rt_var_kind (what a value reference refers to) is declared in model.h. */
 
 typedef struct rt_instance rt_instance;
 
@@ -87,11 +86,16 @@ struct rt_instance {
     int jac_ok;
 };
 
-/* Value reference layout: 0 time, then x, der(x) (continuous only), u, y, p, step. */
+/* Lookups in the model's variable table (model.h); no value-reference arithmetic. */
 int rt_n_der(const rt_model* m);
 unsigned rt_n_vr(const rt_model* m);
-rt_var_kind rt_classify(const rt_model* m, unsigned vr, int* index);
-const char* rt_var_name(const rt_model* m, unsigned vr);
+rt_var_kind rt_classify(const rt_model* m, unsigned vr, int* index); /* V_UNKNOWN: no such vr */
+const char* rt_var_name(const rt_model* m, unsigned vr);             /* "?" for an unknown vr */
+int rt_var_type(const rt_model* m, unsigned vr);                     /* RT_REAL..., -1 unknown */
+const char* rt_type_name(int type);                                  /* "Real", "Integer", ... */
+/* The row of the index-th variable of a kind (NULL if none), and its name ("?" if none). */
+const rt_variable* rt_find_kind(const rt_model* m, rt_var_kind kind, int index);
+const char* rt_kind_var_name(const rt_model* m, rt_var_kind kind, int index);
 const char* rt_mode_name(int mode);
 
 void rt_log(rt_instance* S, int status, unsigned category, const char* fmt, ...)

@@ -22,7 +22,7 @@ import pytest
 
 from cosim import commands
 from cosim.cli import _parser
-from fmu_build import build as B
+from fmu_catalog import build as B
 from fmu_build.files import FmuArchiveError, atomic_write, check_fmu_archive, extract_fmu
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -144,7 +144,7 @@ def test_the_installed_package_reads_the_checkout(tmp_path):
     """From another folder, the installed `cosim` finds its scenarios, parameters, runtime and
     trajectory inside this checkout: an edit there takes effect without reinstalling."""
     code = ("import json, cosim.scenario as s, fmu_build.model.parameters as p, "
-            "fmu_build.build as b, pyfmu_controllers.trajectory as t;"
+            "fmu_catalog.build as b, pyfmu_controllers.trajectory as t;"
             "print(json.dumps([str(s.load_scenario('thesis-swingup').source), str(p.DATA_DIR), "
             "str(b.ROOT / 'fmu_build' / 'runtime'), str(t.DEFAULT_PATH)]))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
@@ -279,11 +279,11 @@ def test_no_change_check_imports_no_model_and_generates_nothing(law_fmus):
     code = (
         "import sys, json\n"
         "from pathlib import Path\n"
-        "from fmu_build.build import build_report\n"
+        "from fmu_catalog.build import build_report\n"
         "lines = []\n"
         f"report = build_report(Path({str(law_fmus)!r}), progress=lines.append)\n"
         "heavy = sorted(m for m in ('casadi', 'numpy', 'scipy', 'fmu_build.codegen', "
-        "'fmu_build.fmu', 'fmu_build.plants', 'pyfmu_controllers.fmus') if m in sys.modules)\n"
+        "'fmu_build.fmu', 'sip_plants.plants', 'fmu_catalog.controllers') if m in sys.modules)\n"
         "print(json.dumps({'lines': lines, 'heavy': heavy, "
         "'status': [(r.status, r.reason) for r in report]}))\n")
     out = json.loads(subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
@@ -350,8 +350,8 @@ def test_input_closure_covers_what_python_actually_imports():
 
 
 def test_catalog_names_match_the_definitions(pset):
-    from fmu_build.plants import PLANTS
-    from pyfmu_controllers.fmus import controller_definitions
+    from sip_plants.plants import PLANTS
+    from fmu_catalog.controllers import controller_definitions
 
     assert set(B.PLANT_NAMES) == set(PLANTS)
     assert set(B.FMU_NAMES) == set(PLANTS) | set(controller_definitions(pset)) | set(B.TVLQR_NAMES)

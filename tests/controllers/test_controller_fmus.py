@@ -29,12 +29,12 @@ from fmpy import extract, read_model_description
 from fmpy import validation as fmpy_validation
 from fmpy.fmi2 import fmi2Error
 
-from fmu_build.build import build_all
+from fmu_catalog.build import build_all
 from fmu_build.fmu import data_file_bytes
 from fmu_build.validate import LogCapture, open_instance, status_of, validate_fmu
 from pyfmu_controllers import cascade_law, tvlqr_law
 from pyfmu_controllers import weights as W
-from pyfmu_controllers.fmus import controller_definitions
+from fmu_catalog.controllers import controller_definitions
 from pyfmu_controllers.trajectory import ensure_trajectory
 
 from . import common as C

@@ -6,7 +6,7 @@ engines start from consistent values (libcosim iterates the exchange in initiali
 our master does one Gauss-Seidel pass there). So with the same FMUs, parameters and grid the
 recorded trajectories must agree to rounding. See :mod:`cosim.interop` for the mapping.
 
-Systems (real FMUs from ``fmu_build.build.build_all``, in ``build/fmus`` or
+Systems (real FMUs from ``fmu_catalog.build.build_all``, in ``build/fmus`` or
 ``COSIM_TEST_FMU_DIR``):
 
 - the closed loop plant + swing-up TVLQR (q, qd fed back directly: one step of Jacobi delay,
@@ -44,7 +44,7 @@ TOL = 1e-9
 
 @pytest.fixture(scope="module")
 def fmu_dir() -> Path:
-    from fmu_build.build import build_all
+    from fmu_catalog.build import build_all
 
     build_all(FMU_DIR, names=sorted(set(TVLQR_LOOP_FMUS + FULL_LOOP_FMUS)))  # no-op if current
     return FMU_DIR

@@ -22,7 +22,7 @@ MODELS = ["SphericalPendulumRobot", "Sensors", "SwingUpLQR", "CascadeStabilizer"
 
 @pytest.fixture(scope="session")
 def resolved():
-    from fmu_build.build import build_all
+    from fmu_catalog.build import build_all
 
     build_all(FMU_DIR, names=MODELS)  # no-op when current (hash stamps)
     return resolve(load_scenario(SCENARIO), fmu_dir=FMU_DIR)

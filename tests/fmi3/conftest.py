@@ -21,7 +21,7 @@ class _Built:
 
     def __call__(self, name: str) -> Path:
         if name not in self.done:
-            from fmu_build.build import build_report
+            from fmu_catalog.build import build_report
 
             build_report(self.out, names=[name], fmi_version=self.fmi_version)
             self.done.add(name)

@@ -34,7 +34,7 @@ SLOW = ["SphericalPendulumRobot", "SwingUpLQR", "Supervisor", "Disturbance"]
 
 
 def _fmu3(name: str) -> Path:
-    from fmu_build.build import build_report
+    from fmu_catalog.build import build_report
 
     out = ROOT / "build" / "fmus3"
     build_report(out, names=[name], fmi_version=3)

@@ -1,6 +1,6 @@
 import pytest
 
-from fmu_build import from_modelica as fm
+from sip_plants import from_modelica as fm
 
 # every continuous model of the package: the plants (FMU name -> class) and the experiment's plant
 CONTINUOUS = dict(fm.MODELS) | {"ElasticExperimentPlant": "SIPCosim.Examples.ElasticExperimentPlant"}

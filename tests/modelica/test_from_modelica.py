@@ -18,7 +18,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model
 
 from cosim.cli import main
-from fmu_build.build import build_all
+from fmu_catalog.build import build_all
 from fmu_build.validate import validate_fmu
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -91,14 +91,14 @@ def test_derivatives_equal_the_python_built_fmu(fmus):
 
 
 def test_build_from_modelica_names_what_it_cannot_build(capsys):
-    from fmu_build.from_modelica import ModelicaError, build_from_modelica
+    from sip_plants.from_modelica import ModelicaError, build_from_modelica
 
     with pytest.raises(ModelicaError, match="no Modelica build route for \\['Sensors'\\]"):
         build_from_modelica(Path("unused"), names=["Sensors"])
 
 
 def test_cli_reports_a_missing_modelica_source(monkeypatch, tmp_path, capsys):
-    from fmu_build import from_modelica
+    from sip_plants import from_modelica
 
     monkeypatch.setattr(from_modelica, "modelica_dir", lambda: (_ for _ in ()).throw(
         from_modelica.ModelicaError("modelica/SIPCosim/package.mo not found: the Modelica route needs a source checkout")))

@@ -87,7 +87,7 @@ def test_sampled_classes_flatten_and_fail_translation_for_the_listed_reason(name
     from pymoca import ast
     from pymoca.tree import flatten
 
-    from fmu_build.from_modelica import ModelicaError, translate
+    from sip_plants.from_modelica import ModelicaError, translate
 
     flat = flatten(_parsed_tree(), ast.ComponentRef.from_string(name)).classes[name]
     assert flat.equations  # the when-clauses survive flattening

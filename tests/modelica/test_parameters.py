@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build import from_modelica as fm
+from sip_plants import from_modelica as fm
 from fmu_build.model import kinematics as kin
 from fmu_build.model.parameters import DATA_DIR, URDF_TO_DH
 

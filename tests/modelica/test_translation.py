@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.sparse.linalg import spsolve
 
-from fmu_build import from_modelica as fm
+from sip_plants import from_modelica as fm
 from fmu_build.model import pendulum, system
 from fmu_build.model.parameters import load_parameter_set, unflatten, flatten
 

@@ -11,8 +11,8 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-from fmu_build.build import build_all
-from fmu_build.plants import PLANTS
+from fmu_catalog.build import build_all
+from sip_plants.plants import PLANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -10,7 +10,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from fmu_build.model import system
-from fmu_build.plants import PLANTS
+from sip_plants.plants import PLANTS
 from fmu_build.validate import validate_fmu
 
 NAMES = list(PLANTS)

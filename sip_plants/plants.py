@@ -1,4 +1,4 @@
-"""The three plant FMUs as :class:`ContinuousDefinition` objects (issue 3, DESIGN.md 3-4).
+"""The plant FMUs as continuous :class:`~fmu_build.contract.Component` definitions (DESIGN.md 3-4).
 
 - ``SphericalPendulumRobot``: rigid 9-DOF system (2.43), 18 states;
 - ``SphericalPendulumRobotElastic``: elastic joints (4.26), 32 states, ``tau`` = motor torque, or the
@@ -15,15 +15,13 @@ A definition keeps only the parameters its equations use.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import casadi as ca
 import numpy as np
 
-from .definition import POSITIVE, Check, ContinuousDefinition, Var
-from .model import kinematics as kin
-from .model import dynamics_derivatives, pendulum, singular_perturbation, system
-from .model.parameters import ParameterSet, load_parameter_set, parameter_layout, symbolic, validity_conditions
+from fmu_build.contract import CONTINUOUS, Component, Signals, Var, select_parameters, vector_vars
+from fmu_build.model import dynamics_derivatives, pendulum, singular_perturbation, system
+from fmu_build.model import kinematics as kin
+from fmu_build.model.parameters import ParameterSet, load_parameter_set, validity_conditions
 
 RAD, RAD_S, NM = "rad", "rad/s", "N.m"
 # Default RK4 steps of Co-Simulation. Rigid: one RK4 step per 1 ms communication step; the
@@ -32,12 +30,6 @@ RAD, RAD_S, NM = "rad", "rad/s", "N.m"
 # the assumed K and B (sqrt(K / B_link)), so 0.1 ms.
 H_INT_RIGID = 1e-3
 H_INT_ELASTIC = 1e-4
-
-
-def _vars(prefix, idx, unit, what, start=None):
-    return [Var(f"{prefix}[{i}]", unit, f"{what} {i}", None if start is None else float(start[k]))
-            for k, i in enumerate(idx)]
-
 
 F_EXT = [Var("F_ext[1]", "N", "disturbance force at the rod end along x0 (2.18)", 0.0),
          Var("F_ext[2]", "N", "disturbance force at the rod end along y0 (2.18)", 0.0)]
@@ -49,65 +41,50 @@ TOOL_POSITION = [Var(f"r[{k}]", "m", f"tool attachment point, {'xyz'[k-1]} in fr
 PENDULUM_JOINT = {8: "pendulum angle 1, about the tool axis z_t", 9: "pendulum angle 2, about the axis z_8"}
 
 
+def _vars(prefix, idx, unit, what, start=None):
+    return vector_vars(prefix, idx, unit, what, start)
+
+
 def _joint_vars(prefix, idx, unit, what, start=None):
-    """``_vars`` for joint quantities; joints 8 and 9 are named as the pendulum angles."""
-    return [replace(v, description=f"{v.description} ({PENDULUM_JOINT[i]})") if i in PENDULUM_JOINT else v
-            for v, i in zip(_vars(prefix, idx, unit, what, start), idx)]
+    """Joint quantities; joints 8 and 9 are named as the pendulum angles."""
+    return vector_vars(prefix, idx, unit, what, start, labels=PENDULUM_JOINT)
 
 
-def _initial_joint_state(pset: ParameterSet):
-    """Symbols and metadata of the parameters q0[1..9], qd0[1..9] (the initial state)."""
-    q0, qd0 = ca.SX.sym("q0", 9), ca.SX.sym("qd0", 9)
-    meta = (_joint_vars("q0", range(1, 10), RAD, "initial angle of joint", pset.q0)
-            + _joint_vars("qd0", range(1, 10), RAD_S, "initial velocity of joint", pset.qd0))
-    return q0, qd0, meta
+def _parameters(pset: ParameterSet):
+    """The physical parameters (every one of :func:`parameter_layout`; :func:`_finish` keeps
+    the ones the FMU exposes) as a :class:`Signals` column, and the :class:`Params` view."""
+    p = Signals("parameter")
+    P = p.add_model_parameters(pset, description_prefix="")
+    return p, P
 
 
-# Simple ranges of the physical parameters (the rest of validity_conditions, e.g. positive
-# definite inertia tensors, stays a check): written as min in modelDescription.xml and checked
-# from there (fmu_build.definition.bound_checks).
-PARAMETER_MIN = {"g": POSITIVE, "d": POSITIVE, "m": POSITIVE, "K": POSITIVE, "B": POSITIVE,
-                 "fv": 0.0, "fc": 0.0, "fc_eps": POSITIVE}
+def _add(p: Signals, sym: ca.SX, variables: list[Var]) -> ca.SX:
+    """Declare the parameters ``variables`` for the entries of the column symbol ``sym``."""
+    for k, v in enumerate(variables):
+        p.add(sym[k], v)
+    return sym
 
 
-def _physical_parameters(pset: ParameterSet):
-    p, P = symbolic()
-    meta = [Var(n, u, d, float(v), min=PARAMETER_MIN.get(n.split("[")[0]))
-            for (n, u, d), v in zip(parameter_layout(), pset.flat())]
-    return p, P, meta
+def _initial_joint_state(p: Signals, pset: ParameterSet):
+    """The parameters q0[1..9], qd0[1..9] (the initial state)."""
+    q0 = _add(p, ca.SX.sym("q0", 9), _joint_vars("q0", range(1, 10), RAD, "initial angle of joint", pset.q0))
+    qd0 = _add(p, ca.SX.sym("qd0", 9), _joint_vars("qd0", range(1, 10), RAD_S, "initial velocity of joint", pset.qd0))
+    return q0, qd0
 
 
-def _select(p: ca.SX, meta: list[Var], keep_name) -> tuple[ca.SX, list[Var], list[int]]:
-    """Split the physical parameters into the ones this FMU exposes and the rest."""
-    keep = [i for i, v in enumerate(meta) if keep_name(v.name)]
-    drop = [i for i, v in enumerate(meta) if not keep_name(v.name)]
-    return ca.vertcat(*[p[i] for i in keep]), [meta[i] for i in keep], drop
-
-
-def _finish(name, description, x, u, p, P, meta, xdot, y, x0, extra_params, states, inputs, outputs,
-            keep_name, h_int) -> ContinuousDefinition:
-    """Append the initial-state parameters, fix the parameters this FMU does not expose to their
-    defaults (after checking they are unused), build the definition."""
-    x0_syms, x0_meta = extra_params
-    p_keep, meta_keep, drop = _select(p, meta, keep_name)
-    exprs = [xdot, y, x0]
-    if drop:
-        dropped = ca.vertcat(*[p[i] for i in drop])
-        for e in exprs:
-            if e.numel() and any(ca.which_depends(e, dropped, 1, False)):
-                raise ValueError(f"{name}: the equations use a parameter that is not exposed")
-    checks = []
-    for expr, msg in validity_conditions(P):
-        e = ca.SX(expr)
-        dep = np.flatnonzero(np.array(ca.which_depends(e, p, 1, False), dtype=bool))
-        if len(dep) == 1 and meta[dep[0]].min is not None:
-            continue  # a simple range: checked from the Var's min (ContinuousDefinition)
-        if len(dep) and all(keep_name(meta[i].name) for i in dep):
-            checks.append(Check(e, msg))
-    return ContinuousDefinition(
-        name=name, description=description, x=x, u=u, p=ca.vertcat(p_keep, x0_syms),
+def _finish(name, description, x, u, p: Signals, P, xdot, y, x0, states, inputs, outputs,
+            keep_name, h_int) -> Component:
+    """Keep the physical parameters ``keep_name`` selects (the equations must use no other),
+    add the physics' validity checks on them, build the component."""
+    try:
+        p_sym, p_vars, checks = select_parameters(p, [xdot, y, x0], model_checks=validity_conditions(P),
+                                                  keep=keep_name)
+    except ValueError as e:
+        raise ValueError(f"{name}: {e}") from None
+    return Component(
+        name=name, description=description, kind=CONTINUOUS, x=x, u=u, p=p_sym,
         xdot=xdot, y=y, x0=x0, states=states, inputs=inputs, outputs=outputs,
-        parameters=meta_keep + x0_meta, state_is_output=[True] * x.numel(), checks=checks, h_int=h_int)
+        parameters=p_vars, state_is_output=[True] * x.numel(), checks=checks, h_int=h_int)
 
 
 def _not_elastic(name: str) -> bool:
@@ -119,29 +96,29 @@ def _pendulum_only(name: str) -> bool:
         name.startswith(f"{k}[{i}") for k in ("m", "com", "I", "fv", "fc") for i in (8, 9))
 
 
-def rigid_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
+def rigid_plant(pset: ParameterSet | None = None) -> Component:
     """The rigid 9-DOF system (2.43) with friction (default off)."""
     pset = pset or load_parameter_set()
-    p, P, meta = _physical_parameters(pset)
+    p, P = _parameters(pset)
     x = ca.SX.sym("x", 18)
     u = ca.SX.sym("u", 9)
     tau, F = u[:7], u[7:]
     xdot = system.state_derivative(x, tau, F, P)
     y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
-    q0, qd0, x0_meta = _initial_joint_state(pset)
+    q0, qd0 = _initial_joint_state(p, pset)
     states = _joint_vars("q", range(1, 10), RAD, "angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "velocity of joint")
     inputs = _vars("tau", range(1, 8), NM, "torque of joint", np.zeros(7)) + F_EXT
     defn = _finish("SphericalPendulumRobot",
                    "KUKA LWR IV+ with spherical inverted pendulum, rigid joints (thesis eq. 2.43)",
-                   x, u, p, P, meta, xdot, y, ca.vertcat(q0, qd0), (ca.vertcat(q0, qd0), x0_meta),
-                   states, inputs, TOOL_POSITION, _not_elastic, H_INT_RIGID)
+                   x, u, p, P, xdot, y, ca.vertcat(q0, qd0), states, inputs, TOOL_POSITION, _not_elastic,
+                   H_INT_RIGID)
     z = ca.vertcat(x, u)
     J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:], system.input_map(tau), F, P, z)
     defn.jacobian = dynamics_derivatives.state_jacobian(xdot, y, z, slice(9, 18), J_qdd)
     return defn
 
 
-def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
+def elastic_plant(pset: ParameterSet | None = None) -> Component:
     """The elastic-joint system (4.26) with the optional joint torque controller (4.27);
     motors start at the angles that hold q0 at rest.
 
@@ -158,19 +135,19 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     (|lambda h| <= 0.2) up to K_tau of about 50; scale h_int down beyond that.
     """
     pset = pset or load_parameter_set()
-    p, P, meta = _physical_parameters(pset)
+    p, P = _parameters(pset)
     x = ca.SX.sym("x", 32)
     u = ca.SX.sym("u", 9)
-    K_tau = ca.SX.sym("K_tau", 7)
-    D_tau = ca.SX.sym("D_tau", 7)
+    q0, qd0 = _initial_joint_state(p, pset)
+    K_tau = _add(p, ca.SX.sym("K_tau", 7), [
+        Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j} "
+            "(0 with D_tau = 0: tau is the motor torque)", 0.0, min=0.0) for j in range(1, 8)])
+    D_tau = _add(p, ca.SX.sym("D_tau", 7), [
+        Var(f"D_tau[{j}]", "N.m.s/rad", f"joint torque controller (4.27): damping epsilon D_tau of "
+            f"joint {j} on thetad - qd", 0.0, min=0.0) for j in range(1, 8)])
     xdot = system.elastic_state_derivative(x, u[:7], u[7:], P, K_tau=ca.vertsplit(K_tau), D_tau=ca.vertsplit(D_tau))
     y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
-    q0, qd0, x0_meta = _initial_joint_state(pset)
     x0 = ca.vertcat(q0, qd0, system.elastic_rest_motor_angles(q0, P), qd0[:7])
-    loop_meta = ([Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j} "
-                      "(0 with D_tau = 0: tau is the motor torque)", 0.0, min=0.0) for j in range(1, 8)]
-                 + [Var(f"D_tau[{j}]", "N.m.s/rad", f"joint torque controller (4.27): damping epsilon D_tau of "
-                        f"joint {j} on thetad - qd", 0.0, min=0.0) for j in range(1, 8)])
     states = (_joint_vars("q", range(1, 10), RAD, "link angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "link velocity of joint")
               + _vars("theta", range(1, 8), RAD, "motor angle (over gear ratio) of joint")
               + _vars("thetad", range(1, 8), RAD_S, "motor velocity (over gear ratio) of joint"))
@@ -179,8 +156,7 @@ def elastic_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     defn = _finish("SphericalPendulumRobotElastic",
                    "KUKA LWR IV+ with spherical inverted pendulum, elastic joints (thesis eq. 4.26) "
                    "and optional joint torque controller (4.27)",
-                   x, u, p, P, meta, xdot, y, x0, (ca.vertcat(q0, qd0, K_tau, D_tau), x0_meta + loop_meta),
-                   states, inputs, TOOL_POSITION, lambda name: True, H_INT_ELASTIC)
+                   x, u, p, P, xdot, y, x0, states, inputs, TOOL_POSITION, lambda name: True, H_INT_ELASTIC)
     z = ca.vertcat(x, u)
     J_qdd = dynamics_derivatives.acceleration_jacobian(x[:9], x[9:18], system.input_map(system.spring_torque(x, P)),
                                                        u[7:], P, z)
@@ -192,25 +168,25 @@ def _no_stiffness(name: str) -> bool:
     return not name.startswith("K[")
 
 
-def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
+def quasi_static_plant(pset: ParameterSet | None = None) -> Component:
     """The quasi-static model (4.28) of the elastic plant (derivation in
     :mod:`fmu_build.model.singular_perturbation`): ``tau`` is the desired joint torque tau_d of
     the joint torque controller (4.27) (the motor torque when ``K_tau = 0``), the links feel
     the rotor inertia B~ = B / (1 + K_tau); parameters as the elastic plant without K and D_tau.
     """
     pset = pset or load_parameter_set()
-    p, P, meta = _physical_parameters(pset)
+    p, P = _parameters(pset)
     x = ca.SX.sym("x", 18)
     u = ca.SX.sym("u", 9)
     tau, F = u[:7], u[7:]
-    K_tau = ca.SX.sym("K_tau", 7)
+    q0, qd0 = _initial_joint_state(p, pset)
+    K_tau = _add(p, ca.SX.sym("K_tau", 7), [
+        Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
+            "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0, min=0.0)
+        for j in range(1, 8)])
     K_tau_list = ca.vertsplit(K_tau)
     xdot = singular_perturbation.quasi_static_state_derivative(x, tau, F, P, K_tau_list)
     y = kin.robot_frames(x[:7], P.d)[-1][:3, 3]
-    q0, qd0, x0_meta = _initial_joint_state(pset)
-    loop_meta = [Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
-                     "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0, min=0.0)
-                 for j in range(1, 8)]
     states = _joint_vars("q", range(1, 10), RAD, "angle of joint") + _joint_vars("qd", range(1, 10), RAD_S, "velocity of joint")
     inputs = _vars("tau", range(1, 8), NM, "desired joint torque tau_d of the joint torque controller 4.27 "
                    "(the motor torque times gear ratio when K_tau = 0) of joint", np.zeros(7)) + F_EXT
@@ -218,8 +194,8 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition
                    "KUKA LWR IV+ with spherical inverted pendulum, quasi-static model of the elastic joints "
                    "under the joint torque controller (singular perturbation, thesis eqs. 4.26-4.28): "
                    "rigid-body form with the mass matrix D_s + diag(B / (1 + K_tau), 0, 0)",
-                   x, u, p, P, meta, xdot, y, ca.vertcat(q0, qd0), (ca.vertcat(q0, qd0, K_tau), x0_meta + loop_meta),
-                   states, inputs, TOOL_POSITION, _no_stiffness, H_INT_RIGID)
+                   x, u, p, P, xdot, y, ca.vertcat(q0, qd0), states, inputs, TOOL_POSITION, _no_stiffness,
+                   H_INT_RIGID)
     z = ca.vertcat(x, u)
     J_qdd = dynamics_derivatives.acceleration_jacobian(
         x[:9], x[9:], system.input_map(tau), F, P, z,
@@ -228,16 +204,15 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> ContinuousDefinition
     return defn
 
 
-def cartesian_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
+def cartesian_plant(pset: ParameterSet | None = None) -> Component:
     """The pendulum with Cartesian acceleration input (2.25); starts hanging at r0 = r(q0)."""
     pset = pset or load_parameter_set()
-    p, P, meta = _physical_parameters(pset)
+    p, P = _parameters(pset)
     x = ca.SX.sym("x", 10)
     u = ca.SX.sym("u", 5)
     xdot = pendulum.state_derivative(x, u[:3], u[3:], P)
     r0_default = np.array(ca.evalf(kin.robot_frames(pset.q0[:7], pset.params.d)[-1][:3, 3])).ravel()
-    init = ca.SX.sym("init", 10)
-    x0_meta = (_joint_vars("q0", (8, 9), RAD, "initial angle of joint", pset.q0[7:])
+    init = _add(p, ca.SX.sym("init", 10), _joint_vars("q0", (8, 9), RAD, "initial angle of joint", pset.q0[7:])
                + _joint_vars("qd0", (8, 9), RAD_S, "initial velocity of joint", pset.qd0[7:])
                + [Var(f"r0[{k}]", "m", f"initial tool position {'xyz'[k-1]} (default: r at (3.22))", float(r0_default[k-1])) for k in range(1, 4)]
                + [Var(f"rd0[{k}]", "m/s", f"initial tool velocity {'xyz'[k-1]}", 0.0) for k in range(1, 4)])
@@ -247,8 +222,7 @@ def cartesian_plant(pset: ParameterSet | None = None) -> ContinuousDefinition:
     inputs = [Var(f"rdd[{k}]", "m/s2", f"tool acceleration, {'xyz'[k-1]} in frame 0 (2.2)", 0.0) for k in range(1, 4)] + F_EXT
     return _finish("SphericalPendulumCartesian",
                    "Spherical inverted pendulum with Cartesian acceleration input (thesis eq. 2.25)",
-                   x, u, p, P, meta, xdot, ca.SX(0, 1), init, (init, x0_meta),
-                   states, inputs, [], _pendulum_only, H_INT_RIGID)
+                   x, u, p, P, xdot, ca.SX(0, 1), init, states, inputs, [], _pendulum_only, H_INT_RIGID)
 
 
 PLANTS = {"SphericalPendulumRobot": rigid_plant, "SphericalPendulumRobotElastic": elastic_plant,

@@ -3,8 +3,8 @@
 The up-to-date check hashes the INPUTS of every FMU and compares them with its stamp
 (``<name>.fmu.stamp``), without importing CasADi or evaluating a model:
 
-- the Python sources that define it: the import closure (within ``fmu_build`` and
-  ``pyfmu_controllers``) of its definition module(s) and of the builder itself
+- the Python sources that define it: the import closure (within the project's packages
+  :data:`PACKAGES`) of its definition module(s) and of the builder itself
   (:func:`source_files`, derived by scanning import statements);
 - the data: the parameter set TOMLs, the FMI runtime C sources and headers and, for the
   swing-up controllers, the committed trajectory artifact;
@@ -30,31 +30,13 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import BuildError
-from .files import file_mode, file_sha256
+from fmu_build.errors import BuildError
+from fmu_build.files import file_mode, file_sha256
 
-ROOT = Path(__file__).resolve().parent.parent  # the folder holding fmu_build/, pyfmu_controllers/
-PACKAGES = ("fmu_build", "pyfmu_controllers")
+from . import (_CONTROLLER_CATALOG, DEFINITION_MODULES, FMU_NAMES, PACKAGES, PLANT_NAMES, ROOT,
+               TVLQR_NAMES, plant_definitions)
+
 OPT_LEVEL = "-O2"
-
-PLANT_NAMES = ("SphericalPendulumRobot", "SphericalPendulumRobotElastic", "SphericalPendulumRobotQuasiStatic",
-               "SphericalPendulumCartesian")
-_TVLQR = ("pyfmu_controllers.tvlqr", "pyfmu_controllers.tvlqr_law", "pyfmu_controllers.weights",
-          "pyfmu_controllers.trajectory")
-# definition modules of each FMU (their import closure is hashed; the modules a definition
-# does not import do not trigger its rebuild). A test checks this against the definitions.
-DEFINITION_MODULES: dict[str, tuple[str, ...]] = {
-    **{name: ("fmu_build.plants",) for name in PLANT_NAMES},
-    "Sensors": ("pyfmu_controllers.sensors",),
-    "CascadeStabilizer": ("pyfmu_controllers.cascade_law",),
-    "Supervisor": ("pyfmu_controllers.supervisor",),
-    "Disturbance": ("pyfmu_controllers.disturbance",),
-    "SwingUpLQR": _TVLQR,
-    "SwingUpLQRExperiment": _TVLQR,
-}
-FMU_NAMES = tuple(DEFINITION_MODULES)
-TVLQR_NAMES = ("SwingUpLQR", "SwingUpLQRExperiment")
-_CONTROLLER_CATALOG = "pyfmu_controllers.fmus"  # builds every controller definition
 _BUILDER = "fmu_build.fmu"
 
 
@@ -199,7 +181,7 @@ class _Inputs:
     """Digests of the inputs, each file read once per :func:`build_report`."""
 
     def __init__(self) -> None:
-        from .compile import LARGE_SOURCE_BYTES, find_compiler
+        from fmu_build.compile import LARGE_SOURCE_BYTES, find_compiler
 
         self._files: dict[Path, str] = {}
         cc = find_compiler()
@@ -280,13 +262,11 @@ def _definitions(names: list[str], out: Path, progress) -> tuple[dict, str]:
     makers, trajectory = {}, ""
     plants = [n for n in names if n in PLANT_NAMES]
     if plants:
-        from .plants import PLANTS
-
-        makers.update({n: PLANTS[n] for n in plants})
+        makers.update({n: f for n, f in plant_definitions().items() if n in plants})
     controllers = [n for n in names if n not in PLANT_NAMES]
     if controllers:
         from fmu_build.model.parameters import load_parameter_set
-        from pyfmu_controllers.fmus import controller_definitions
+        from .controllers import controller_definitions
 
         pset = load_parameter_set()
         traj = None
@@ -337,7 +317,7 @@ def build_report(out: Path, *, force: bool = False, progress: Callable[[str], No
             todo[name] = (reason, inputs)
     if todo:
         makers, trajectory = _definitions(list(todo), out, progress)
-        from .fmu import build_fmu_status
+        from fmu_build.fmu import build_fmu_status
 
         for name, (reason, inputs) in todo.items():
             t0 = time.perf_counter()

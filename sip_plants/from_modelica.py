@@ -2,7 +2,7 @@
 
 pymoca translates a Modelica model into a CasADi DAE residual ``F(t, x, xdot, z, u, c, p) = 0``.
 This module turns that residual into the explicit ODE ``xdot = f(x, u, p)`` a
-:class:`ContinuousDefinition` needs, by the symbolic elimination a Modelica tool performs
+:class:`~fmu_build.contract.Component` needs, by the symbolic elimination a Modelica tool performs
 (each equation that is affine in one unknown with a constant coefficient defines that unknown;
 what remains is the small linear system of the joint accelerations, solved symbolically), and
 gives it the FMU's variable names. ``fmu_build.fmu.build_fmu`` then generates C and packs the
@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from .definition import Check, ContinuousDefinition, Var
+from fmu_build.contract import CONTINUOUS, Check, Component, Range
 
 PACKAGE = "SIPCosim"
 MODELS = {  # FMU name -> Modelica class
@@ -338,7 +338,7 @@ def _reorder(sym_names: list[str], sym: ca.SX, wanted: list[str], what: str) -> 
     return ca.vertcat(*[sym[index[n]] for n in wanted])
 
 
-def cartesian_plant_from_modelica(folder: Path | None = None) -> ContinuousDefinition:
+def cartesian_plant_from_modelica(folder: Path | None = None) -> Component:
     """SphericalPendulumCartesian from modelica/SIPCosim through pymoca, with the variable names,
     metadata, validity checks and integrator step of the Python-built definition; the parameter
     defaults are the Modelica ones (equal to the TOML data, tests/modelica/test_parameters.py)."""
@@ -386,15 +386,16 @@ def cartesian_plant_from_modelica(folder: Path | None = None) -> ContinuousDefin
     x0_fmu = ca.vertcat(*[x0_fmu[i] for i in x_order])
     if ca.depends_on(x0_fmu, ca.vertcat(x, u)):
         raise ModelicaError("the initial equations must fix the states from parameters only")
-    params = [Var(v.name, v.unit, v.description, defaults[v.name]) for v in ref.parameters]
-    checks = [Check(ca.substitute(c.expr, ref.p, p), c.message) for c in ref.checks]
-    return ContinuousDefinition(
+    params = [replace(v, start=defaults[v.name]) for v in ref.parameters]  # ranges: min/max kept
+    checks = [Check(ca.substitute(ca.SX(e), ref.p, p), m) for c in ref.checks if not isinstance(c, Range)
+              for e, m in c.conditions()]
+    return Component(kind=CONTINUOUS,
         name=ref.name, description=ref.description + " (built from modelica/SIPCosim through pymoca)",
         x=x, u=u, p=p, xdot=xdot_fmu, y=ca.SX(0, 1), x0=x0_fmu, states=ref.states, inputs=ref.inputs,
         outputs=[], parameters=params, state_is_output=ref.state_is_output, checks=checks, h_int=ref.h_int)
 
 
-FACTORIES: dict[str, Callable[[], ContinuousDefinition]] = {"SphericalPendulumCartesian": cartesian_plant_from_modelica}
+FACTORIES: dict[str, Callable[[], Component]] = {"SphericalPendulumCartesian": cartesian_plant_from_modelica}
 
 
 def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[str], None] | None = None,
@@ -402,7 +403,7 @@ def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[s
     """``cosim build --from modelica``: the plant FMUs that have a Modelica build route."""
     import time
 
-    from .fmu import build_fmu
+    from fmu_build.fmu import build_fmu
 
     names = names or list(BUILDABLE)
     unknown = [n for n in names if n not in FACTORIES]

@@ -1,0 +1,72 @@
+"""The controller FMUs of the project: each law of :mod:`pyfmu_controllers` as the sampled
+component its FMU is built from (Co-Simulation only).
+
+- ``Sensors`` (quantization, offsets, D-T1 filter; every effect a parameter),
+- ``SwingUpLQR`` / ``SwingUpLQRExperiment``: TVLQR (4.1) with the weights (5.1) / (6.4); the
+  N = 2001 trajectory and its gains go into ``resources/`` as a table, one row per 1 ms,
+- ``CascadeStabilizer`` (4.2; variants by parameter: simulation defaults, the experiment's
+  gains and simplifications are parameter overrides in the scenario files),
+- ``Supervisor`` (4.3), ``Disturbance`` (5.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+
+from fmu_build.contract import Component, Table, Var
+from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from pyfmu_controllers import weights as W
+from pyfmu_controllers.cascade_law import cascade_law
+from pyfmu_controllers.disturbance import disturbance_law
+from pyfmu_controllers.sensors import sensor_law
+from pyfmu_controllers.supervisor import supervisor_law
+from pyfmu_controllers.tvlqr import design_tvlqr
+from pyfmu_controllers.tvlqr_law import N_TABLE, tvlqr_law
+
+
+def _measured_starts(pset: ParameterSet, pendulum=None, prefix: str = "q_meas") -> dict[str, float]:
+    """Start values of measured-angle inputs: the robot at (3.22), the pendulum hanging or as
+    given (an all-zero default would be the robot's singular stretched posture)."""
+    q = pset.q0.copy()
+    if pendulum is not None:
+        q[7:] = pendulum
+    return {f"{prefix}[{i + 1}]": float(v) for i, v in enumerate(q)}
+
+
+def swingup_definition(pset: ParameterSet, trajectory, weights=W.TVLQR_SIMULATION,
+                       name: str = "SwingUpLQR") -> Component:
+    """TVLQR along the trajectory; also outputs the desired q_d, qd_d, tau_d of the current row
+    so that the master can record tracking errors without knowing the trajectory."""
+    x_d = trajectory.x.T  # [N, 18]
+    u_d = trajectory.tau.T  # [N, 7]
+    design = design_tvlqr(trajectory.t, x_d, u_d, weights=weights, pset=pset)
+    law = tvlqr_law(pset, t1=float(trajectory.t[-1]))
+    assert law.w.numel() == N_TABLE
+    table = design.table()
+    if table.ndim != 2 or table.shape[1] != law.w.numel():
+        raise ValueError(f"{name}: the TVLQR table has shape {table.shape}, needs {law.w.numel()} columns")
+    source = getattr(weights, "source", "")
+    return replace(
+        law.with_inputs(_measured_starts(pset)), name=name,
+        description=f"{law.description}; weights {source}".strip("; "),
+        y=ca.vertcat(law.y, law.w[:25]),
+        outputs=law.outputs + [Var(v.name, v.unit, v.description) for v in law.table.columns[:25]],
+        table=Table(law.table.sym, law.table.columns, values=table, per_sample=True))
+
+
+def controller_definitions(pset: ParameterSet | None = None, trajectory=None) -> dict[str, Component]:
+    """Every controller FMU definition; TVLQRs only when a trajectory is given."""
+    pset = pset or load_parameter_set()
+    upright = _measured_starts(pset, pendulum=(0.0, 0.0))
+    defs = {
+        "Sensors": sensor_law().with_inputs(_measured_starts(pset, prefix="q")),
+        "CascadeStabilizer": cascade_law(pset).with_inputs(upright),
+        "Supervisor": supervisor_law(pset).with_inputs(upright),
+        "Disturbance": disturbance_law(),
+    }
+    if trajectory is not None:
+        defs["SwingUpLQR"] = swingup_definition(pset, trajectory, W.TVLQR_SIMULATION, "SwingUpLQR")
+        defs["SwingUpLQRExperiment"] = swingup_definition(pset, trajectory, W.TVLQR_EXPERIMENT, "SwingUpLQRExperiment")
+    return defs
