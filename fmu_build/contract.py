@@ -411,6 +411,11 @@ class Component:
         if not np.all(np.isfinite(p)):
             bad = self.parameters[int(np.flatnonzero(~np.isfinite(p))[0])].name
             raise ValueError(f"{self.name}: parameter {bad} is not finite")
+        for v, x in zip(self.parameters, p):  # what the FMU's typed setters refuse
+            if v.type == BOOLEAN and x not in (0.0, 1.0):
+                raise ValueError(f"{self.name}: Boolean parameter {v.name} = {x!r} is neither 0 (false) nor 1 (true)")
+            if v.type == INTEGER and x != int(x):
+                raise ValueError(f"{self.name}: Integer parameter {v.name} = {x!r} is not an integer")
         for e, message in self.conditions():
             value = float(ca.Function("check", [self.p], [e])(p))
             if not value > 0:

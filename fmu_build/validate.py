@@ -77,6 +77,31 @@ def status_of(call, *args) -> int:
     return r if isinstance(r, int) else 0
 
 
+def set_typed(fmu, variables, values) -> None:
+    """Set fmpy ``ModelVariable``s of any type from floats, one fmi2Set<Type> call per type in
+    order (Booleans: nonzero is true; Integers: must be whole)."""
+    groups: dict[str, tuple[list[int], list]] = {}
+    for v, x in zip(variables, values):
+        vrs, vals = groups.setdefault(v.type, ([], []))
+        vrs.append(v.valueReference)
+        vals.append(bool(x) if v.type == "Boolean" else int(x) if v.type == "Integer" else float(x))
+    for t, (vrs, vals) in groups.items():
+        {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean}[t](vrs, vals)
+
+
+def get_typed(fmu, variables) -> list[float]:
+    """The values of fmpy ``ModelVariable``s of any type, as floats in the given order."""
+    out: list[float] = [0.0] * len(variables)
+    by_type: dict[str, list[int]] = {}
+    for k, v in enumerate(variables):
+        by_type.setdefault(v.type, []).append(k)
+    for t, ks in by_type.items():
+        get = {"Real": fmu.getReal, "Integer": fmu.getInteger, "Boolean": fmu.getBoolean}[t]
+        for k, x in zip(ks, get([variables[k].valueReference for k in ks])):
+            out[k] = float(x)
+    return out
+
+
 def _initialize(fmu) -> None:
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
@@ -180,10 +205,11 @@ def _outputs_vr(md) -> list[int]:
 
 def _check_state_roundtrip(fmu, md, kind: str, problems: list[str]) -> None:
     """Save, continue, restore, continue again: the continuations must be identical."""
-    vr = _outputs_vr(md) or [md.modelVariables[0].valueReference]
-    # inputs move around their start values: all-zero joint angles, for example, are a singular
-    # robot configuration where a controller rightly answers non-finite outputs with an error
-    in_vars = [v for v in md.modelVariables if v.causality == "input"]
+    outs = [o.variable for o in md.outputs] or [md.modelVariables[0]]
+    # Real inputs move around their start values: all-zero joint angles, for example, are a
+    # singular robot configuration where a controller rightly answers non-finite outputs with
+    # an error (Boolean/Integer inputs keep their start values)
+    in_vars = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
     inputs = [v.valueReference for v in in_vars]
     base = [float(v.start or 0.0) for v in in_vars]
     dt = float(md.defaultExperiment.stepSize or 1e-3) if md.defaultExperiment else 1e-3
@@ -203,7 +229,7 @@ def _check_state_roundtrip(fmu, md, kind: str, problems: list[str]) -> None:
                 x += dt * dx  # explicit Euler: enough to move the state
                 fmu.setTime(t0 + (k + 1) * dt)
                 fmu.setContinuousStates(x.ctypes.data_as(_DP), x.size)
-            rows.append(fmu.getReal(vr))
+            rows.append(get_typed(fmu, outs))
         return np.array(rows)
 
     advance(0.0, 5)

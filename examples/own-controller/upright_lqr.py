@@ -21,7 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from fmu_build.definition import DiscreteDefinition, Var
+from fmu_build.contract import BOOLEAN, SAMPLED, Component, Var
 from fmu_build.fmu import build_fmu
 from fmu_build.model import system
 from fmu_build.model.parameters import load_parameter_set
@@ -43,7 +43,7 @@ def design(pset=None, weights=TVLQR_SIMULATION, Ts: float = TS):
     return x_eq, tau_eq, -K
 
 
-def definition(x_eq, tau_eq, K, Ts: float = TS) -> DiscreteDefinition:
+def definition(x_eq, tau_eq, K, Ts: float = TS) -> Component:
     """tau = tau_eq + K (x_eq - [q_meas; qd_meas]); no states, direct feedthrough."""
     q, qd, enable = ca.SX.sym("q_meas", 9), ca.SX.sym("qd_meas", 9), ca.SX.sym("enable")
     k, xe, te = ca.SX.sym("K", 7, 18), ca.SX.sym("x_eq", 18), ca.SX.sym("tau_eq", 7)
@@ -57,13 +57,13 @@ def definition(x_eq, tau_eq, K, Ts: float = TS) -> DiscreteDefinition:
     inputs = ([Var(f"q_meas[{i + 1}]", "rad", "measured joint angle", float(x_eq[i]))
                for i in range(9)]
               + [Var(f"qd_meas[{i + 1}]", "rad/s", "measured joint velocity", 0.0) for i in range(9)]
-              + [Var("enable", "1", "set by the supervisor; not needed by this law", 0.0)])
-    return DiscreteDefinition(
-        name="UprightLQR", description="stationary joint-space LQR (4.4) at the upright posture",
-        xd=ca.SX(0, 1), u=ca.vertcat(q, qd, enable), p=ca.vertcat(ca.vec(k), xe, te),
-        t=ca.SX.sym("t"), y=tau, xd_next=ca.SX(0, 1), xd0=ca.SX(0, 1), states=[],
+              + [Var("enable", "", "set by the supervisor; not needed by this law", 0.0, type=BOOLEAN)])
+    return Component(
+        kind=SAMPLED, name="UprightLQR", description="stationary joint-space LQR (4.4) at the upright posture",
+        x=ca.SX(0, 1), u=ca.vertcat(q, qd, enable), p=ca.vertcat(ca.vec(k), xe, te),
+        t=ca.SX.sym("t"), y=tau, x_next=ca.SX(0, 1), x0=ca.SX(0, 1), states=[],
         inputs=inputs, outputs=[Var(f"tau[{i + 1}]", "Nm", "joint torque") for i in range(7)],
-        parameters=params, sample_time=Ts)
+        parameters=params, Ts=Ts)
 
 
 def build(out_dir: Path = Path(__file__).parent) -> Path:

@@ -31,7 +31,7 @@ from fmpy.fmi2 import fmi2Error
 
 from fmu_catalog.build import build_all
 from fmu_build.fmu import data_file_bytes
-from fmu_build.validate import LogCapture, open_instance, status_of, validate_fmu
+from fmu_build.validate import LogCapture, get_typed, open_instance, set_typed, status_of, validate_fmu
 from pyfmu_controllers import cascade_law, tvlqr_law
 from pyfmu_controllers import weights as W
 from fmu_catalog.controllers import controller_definitions
@@ -91,6 +91,13 @@ class Controller:
     def vrs(self, names) -> list[int]:
         return [self.vr[n] for n in names]
 
+    def set(self, fmu, names, values) -> None:
+        """fmi2SetReal/Integer/Boolean by the variables' types (flags are Booleans)."""
+        set_typed(fmu, [self.vars[n] for n in names], values)
+
+    def get(self, fmu, names) -> list[float]:
+        return get_typed(fmu, [self.vars[n] for n in names])
+
     def open(self, log: LogCapture | None = None, unzipdir: Path | None = None, name: str = "test"):
         """Instantiated (Co-Simulation) only; the log capture is kept alive with the instance."""
         log = log or LogCapture()
@@ -105,7 +112,7 @@ class Controller:
         fmu.setupExperiment(startTime=start_time)
         fmu.enterInitializationMode()
         if params:
-            fmu.setReal(self.vrs(params), [float(v) for v in params.values()])
+            self.set(fmu, list(params), [float(v) for v in params.values()])
         fmu.exitInitializationMode()
         return fmu
 
@@ -177,7 +184,7 @@ SCENARIOS = [
 
 
 def _table(defn) -> np.ndarray | None:
-    return None if defn.data_values is None else np.asarray(defn.data_values, float)
+    return None if defn.table is None else np.asarray(defn.table.values, float)
 
 
 def _inputs(sc: Scenario, law, table, times) -> np.ndarray:
@@ -231,20 +238,20 @@ def test_fmu_equals_law_in_lockstep(sc, controllers, definitions, trajectory):
     for _ in range(sc.steps - 1):
         times.append(times[-1] + TS)
     U = _inputs(sc, lw, table, times)
-    extra = [v.name for v in lw.table_columns[:N_EXTRA_SWINGUP]] if sc.fmu in SWINGUP else []
+    extra = [v.name for v in lw.table.columns[:N_EXTRA_SWINGUP]] if sc.fmu in SWINGUP else []
     y_names = [v.name for v in lw.outputs] + extra
     x_names = [v.name for v in lw.states]
-    vr_u, vr_y, vr_x = ctrl.vrs([v.name for v in lw.inputs]), ctrl.vrs(y_names), ctrl.vrs(x_names)
+    u_names = [v.name for v in lw.inputs]
 
     fmu = ctrl.start(sc.params, sc.start)
     err_y = err_x = 0.0
     Y, X = [], []
     try:
         for k, t in enumerate(times):
-            if vr_u:
-                fmu.setReal(vr_u, list(U[k]))
-            y_fmu = np.array(fmu.getReal(vr_y))
-            x_fmu = np.array(fmu.getReal(vr_x)) if vr_x else np.zeros(0)
+            if u_names:
+                ctrl.set(fmu, u_names, list(U[k]))
+            y_fmu = np.array(ctrl.get(fmu, y_names))
+            x_fmu = np.array(ctrl.get(fmu, x_names)) if x_names else np.zeros(0)
             w = table[tvlqr_law.table_index(t, len(table))] if table is not None else None
             y_law, xn = lw.step(t, xd, U[k], p, w, fn=fn)
             if extra:
@@ -257,8 +264,8 @@ def test_fmu_equals_law_in_lockstep(sc, controllers, definitions, trajectory):
             X.append(x_fmu)
             fmu.doStep(t, TS)
             xd = xn
-        if vr_x:  # the state after the last step
-            err_x = max(err_x, _scaled_error(fmu.getReal(vr_x), xd))
+        if x_names:  # the state after the last step
+            err_x = max(err_x, _scaled_error(ctrl.get(fmu, x_names), xd))
         assert fmu.getReal([0])[0] == times[-1] + TS
     finally:
         free(fmu)
@@ -310,17 +317,19 @@ def test_variables_and_defaults_are_the_laws(controllers, definitions, trajector
     for name in CONTROLLERS:
         ctrl = controllers[name]
         lw, _ = law_of(name, trajectory)
-        extra = [v.name for v in lw.table_columns[:N_EXTRA_SWINGUP]] if name in SWINGUP else []
+        extra = [v.name for v in lw.table.columns[:N_EXTRA_SWINGUP]] if name in SWINGUP else []
         assert ctrl.names("input") == [v.name for v in lw.inputs], name
         assert ctrl.names("output") == [v.name for v in lw.outputs] + extra, name
         assert ctrl.names("local") == [v.name for v in lw.states], name
         assert ctrl.names("parameter") == [v.name for v in lw.parameters] + ["Ts"], name
-        starts = [float(ctrl.vars[v.name].start) for v in lw.parameters]
+        starts = [{"true": 1.0, "false": 0.0}.get(ctrl.vars[v.name].start, None) if v.type == "Boolean"
+                  else float(ctrl.vars[v.name].start) for v in lw.parameters]
+        assert [ctrl.vars[v.name].type for v in lw.parameters] == [v.type for v in lw.parameters], name
         assert starts == list(lw.defaults()), name
         assert float(ctrl.vars["Ts"].start) == TS
         assert ctrl.md.modelExchange is None and ctrl.md.coSimulation is not None, name
         defn = definitions[name]
-        assert (defn.data_values is not None) == (name in SWINGUP)
+        assert (defn.table is not None) == (name in SWINGUP)
 
 
 # --- compliance --------------------------------------------------------------------------------------
@@ -422,16 +431,13 @@ def test_bit_flip_in_swingup_table_is_detected(controllers, tmp_path):
 
 @pytest.mark.parametrize("fmu_name, params, message", [
     ("Sensors", {"T1": -1.0}, "T1 must be positive (value = -1)"),
-    ("Sensors", {"encoder_bits": 0.0}, "encoder_bits must be at least 1"),
-    ("Sensors", {"quantize[8]": 2.0}, "quantize[8] must be between 0 and 1"),
+    ("Sensors", {"encoder_bits": 0}, "encoder_bits must be >= 1 (value = -1)"),
     ("Supervisor", {"T_f": 0.0}, "T_f must be positive (value = 0)"),
     ("Supervisor", {"r_y_band": -1e-3}, "r_y_band must not be negative"),
     ("CascadeStabilizer", {"m[8]": -0.1}, "m[8] must be positive (value = -0.1"),
     ("CascadeStabilizer", {"B_tilde[3]": -1.0}, "B_tilde[3] must not be negative"),
-    ("CascadeStabilizer", {"use_coriolis": 2.0}, "use_coriolis must be between 0 and 1"),
     ("Disturbance", {"duration[2]": -0.01}, "duration[2] must not be negative"),
     ("SwingUpLQR", {"t1": -1.0}, "t1 must not be negative"),
-    ("SwingUpLQR", {"robot_gravity_compensated": -0.5}, "robot_gravity_compensated must be between 0 and 1"),
     ("SwingUpLQRExperiment", {"m[7]": 0.0}, "m[7] must be positive (value = 0)"),
     # Ts out of range is refused earlier, by fmi2SetReal (tests/fuzz, case 3)
 ])
@@ -442,7 +448,7 @@ def test_non_physical_parameter_is_rejected_at_exit_initialization(fmu_name, par
     try:
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        fmu.setReal(ctrl.vrs(params), list(params.values()))  # finite: accepted here
+        ctrl.set(fmu, list(params), list(params.values()))  # finite: accepted here
         assert log.messages == []
         assert status_of(fmu.exitInitializationMode) == fmi2Error
         assert message in log.text(), log.text()
@@ -454,12 +460,43 @@ def test_non_physical_parameter_is_rejected_at_exit_initialization(fmu_name, par
         free(fmu)
 
 
+@pytest.mark.parametrize("fmu_name, var", [("Sensors", "quantize[8]"), ("Sensors", "velocity_filter"),
+                                           ("CascadeStabilizer", "use_coriolis"), ("CascadeStabilizer", "enable"),
+                                           ("SwingUpLQR", "robot_gravity_compensated")])
+def test_flags_are_booleans_and_refuse_other_values(fmu_name, var, controllers):
+    """On/off switches are FMI Booleans: fmi2SetBoolean takes fmi2True/fmi2False only, and
+    fmi2SetReal/fmi2GetReal on them is an error naming the function, the variable and its type."""
+    ctrl = controllers[fmu_name]
+    assert ctrl.vars[var].type == "Boolean" and ctrl.vars[var].variability in ("fixed", "discrete")
+    vr = ctrl.vr[var]
+    fmu = ctrl.open()
+    log = fmu.log_capture
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        assert status_of(fmu.setBoolean, [vr], [2]) == fmi2Error
+        assert f"fmi2SetBoolean: {var} = 2 (vr {vr}) is neither fmi2True (1) nor fmi2False (0)" in log.text()
+    finally:
+        free(fmu)
+    fmu = ctrl.open()
+    log = fmu.log_capture
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setBoolean([vr], [True])  # fmpy raises on an error status
+        assert fmu.getBoolean([vr]) == [True]
+        assert status_of(fmu.setReal, [vr], [1.0]) == fmi2Error
+        assert f"fmi2SetReal: {var} (vr {vr}) is a Boolean variable, not Real" in log.text()
+    finally:
+        free(fmu)
+
+
 @pytest.mark.parametrize("fmu_name", CONTROLLERS)
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "-inf"])
 def test_non_finite_value_is_rejected_at_set_real(fmu_name, bad, controllers):
     ctrl = controllers[fmu_name]
-    inputs = ctrl.names("input")
-    param = ctrl.names("parameter")[0]
+    inputs = [n for n in ctrl.names("input") if ctrl.vars[n].type == "Real"]
+    param = next(n for n in ctrl.names("parameter") if ctrl.vars[n].type == "Real")
     cases = ([inputs[0], inputs[-1]] if inputs else []) + [param]
     for var in cases:
         # a parameter is settable before initialization, an input after it as well
@@ -501,8 +538,8 @@ def _supervisor_run(ctrl, q8_at_crossing: float, finished_at_crossing: float, k_
             if k > k_f:  # after the switch the posture no longer matters (latched)
                 q[7:] = [5 * W.DEG, -4 * W.DEG]
             fin = finished_at_crossing if k >= 10 else 0.0
-            fmu.setReal(ctrl.vrs(names), [fin, *q, *tau_su, *tau_cart])
-            rows.append(fmu.getReal(ctrl.vrs(outs)))
+            ctrl.set(fmu, names, [fin, *q, *tau_su, *tau_cart])
+            rows.append(ctrl.get(fmu, outs))
             fmu.doStep(t, TS)
             t += TS
     finally:

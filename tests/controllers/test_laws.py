@@ -48,8 +48,8 @@ def test_tvlqr_law_matches_reference():
 def test_tvlqr_table_layout_and_index():
     t, x_d, u_d, d = C.demo()
     lw, fn = C.law("tvlqr")
-    assert [v.name for v in lw.table_columns] == tvlqr_law.table_column_names()
-    assert len(lw.table_columns) == d.table().shape[1] == tvlqr_law.N_TABLE
+    assert [v.name for v in lw.table.columns] == tvlqr_law.table_column_names()
+    assert len(lw.table.columns) == d.table().shape[1] == tvlqr_law.N_TABLE
     # at the node itself the law gives u_d (+ 0 feedback)
     k = 1500
     y, _ = lw.step(t[k], [], x_d[k], None, d.table()[k], fn=fn)
@@ -303,7 +303,7 @@ def test_parameter_checks():
     for name in ("tvlqr", "cascade", "supervisor", "sensors", "disturbance"):
         lw, _ = C.law(name)
         lw.check_parameters()  # defaults are valid
-        assert lw.checks, name
+        assert lw.conditions(), name
     cases = [("cascade", {"B_tilde[3]": -1.0}, "B_tilde\\[3\\]"), ("cascade", {"use_coriolis": 2.0}, "use_coriolis"),
              ("cascade", {"m[4]": -1.0}, "m\\[4\\]"), ("sensors", {"T1": 0.0}, "T1"),
              ("sensors", {"encoder_bits": 0.0}, "encoder_bits"), ("supervisor", {"T_f": 0.0}, "T_f"),

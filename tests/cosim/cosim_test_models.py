@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import casadi as ca
 
-from fmu_build.definition import Check, ContinuousDefinition, Var
+from fmu_build.contract import Check, Component, Var
 
 EMPTY = ca.SX(0, 1)
 
 
-def integrator(name: str = "Integrator") -> ContinuousDefinition:
+def integrator(name: str = "Integrator") -> Component:
     x, u, p = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("p", 3)
-    return ContinuousDefinition(
+    return Component(
+        kind="continuous",
         name=name, description="x' = a x + b u",
         x=x, u=u, p=p, xdot=p[0] * x[0] + p[1] * u[0], y=EMPTY, x0=p[2:3],
         states=[Var("x", "m", "state")],
@@ -30,9 +31,10 @@ def integrator(name: str = "Integrator") -> ContinuousDefinition:
     )
 
 
-def gain(name: str = "Gain") -> ContinuousDefinition:
+def gain(name: str = "Gain") -> Component:
     u, p = ca.SX.sym("u", 1), ca.SX.sym("p", 2)
-    return ContinuousDefinition(
+    return Component(
+        kind="continuous",
         name=name, description="y = k u + c",
         x=ca.SX.sym("x", 0), u=u, p=p, xdot=EMPTY, y=p[0] * u[0] + p[1], x0=EMPTY,
         states=[], inputs=[Var("u", "m", "input", start=0.0)],
@@ -41,10 +43,11 @@ def gain(name: str = "Gain") -> ContinuousDefinition:
     )
 
 
-def oscillator(name: str = "Oscillator") -> ContinuousDefinition:
+def oscillator(name: str = "Oscillator") -> Component:
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 5)
     w, z, d = p[0], p[1], p[2]
-    return ContinuousDefinition(
+    return Component(
+        kind="continuous",
         name=name, description="damped oscillator",
         x=x, u=u, p=p, xdot=ca.vertcat(x[1], -w * w * x[0] - 2 * z * w * x[1] + u[0]),
         y=x[0] + d * u[0], x0=p[3:5],

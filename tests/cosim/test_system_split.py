@@ -136,12 +136,12 @@ def _pass_through(n: int = 18):
     """A Co-Simulation FMU definition y[i] = u[i] (direct feedthrough, no state)."""
     import casadi as ca
 
-    from fmu_build.definition import DiscreteDefinition, Var
+    from fmu_build.contract import Component, Var
 
     u = ca.SX.sym("u", n)
-    return DiscreteDefinition(
-        name="PassThrough", description="y = u", xd=ca.SX(0, 1), u=u, p=ca.SX(0, 1),
-        t=ca.SX.sym("t"), y=u, xd_next=ca.SX(0, 1), xd0=ca.SX(0, 1), states=[],
+    return Component(
+        kind="sampled", name="PassThrough", description="y = u", x=ca.SX(0, 1), u=u, p=ca.SX(0, 1),
+        t=ca.SX.sym("t"), Ts=1e-3, y=u, x_next=ca.SX(0, 1), x0=ca.SX(0, 1), states=[],
         inputs=[Var(f"u[{i + 1}]", "1", "input", 0.0) for i in range(n)],
         outputs=[Var(f"y[{i + 1}]", "1", "= u") for i in range(n)], parameters=[])
 

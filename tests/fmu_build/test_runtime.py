@@ -383,8 +383,14 @@ def test_unknown_value_reference(toy_dir, toy_md):
     assert status_of(fmu.getReal, [999]) == fmi2Error
     assert "unknown value reference 999" in log.text()
     log.clear()
+    # value references are unique across types (the variable table): a Real asked as another
+    # type is refused, naming the function, the variable and its type
     assert status_of(fmu.getInteger, [0]) == fmi2Error
-    assert "fmi2GetInteger: unknown value reference 0" in log.text()
+    assert "fmi2GetInteger: time (vr 0) is a Real variable, not Integer" in log.text()
+    free(fmu)
+    fmu, log = started(toy_dir, toy_md, "CS")
+    assert status_of(fmu.getBoolean, [999]) == fmi2Error
+    assert "fmi2GetBoolean: unknown value reference 999" in log.text()
     free(fmu)
 
 

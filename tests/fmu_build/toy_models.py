@@ -6,13 +6,13 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fmu_build.definition import Check, ContinuousDefinition, Var
+from fmu_build.contract import Check, Component, Table, Var
 
 # m[1], m[2], k[1], k[2], k3, c, x0[1], x0[2], v0[1], v0[2]
 TOY_P = np.array([1.5, 0.7, 40.0, 25.0, 300.0, 0.8, 0.05, -0.02, 0.0, 0.3])
 
 
-def two_mass_chain(name: str = "toy_chain") -> ContinuousDefinition:
+def two_mass_chain(name: str = "toy_chain") -> Component:
     """Wall - hardening spring k[1] (+ k3 x^3) - m[1] - spring k[2] / damper c - m[2] <- force F.
 
     Outputs: the acceleration of m[2] (direct feedthrough of F) and the force in spring 2;
@@ -27,7 +27,8 @@ def two_mass_chain(name: str = "toy_chain") -> ContinuousDefinition:
     a1 = (-k1 * x1 - k3 * x1**3 + f12) / m1
     a2 = (u[0] - f12) / m2
     m = Var
-    return ContinuousDefinition(
+    return Component(
+        kind="continuous",
         name=name,
         description="Two masses on springs, a toy plant for the runtime tests",
         x=x,
@@ -83,28 +84,27 @@ def reference(p: np.ndarray, force: float, t_end: float, t_eval: np.ndarray) -> 
 def scheduled_pi(name: str = "toy_pi", rows: int = 2001):
     """A PI controller whose proportional gain and offset come from a table, one row per
     sample: y = kp[k] e + xd + off[k], xd+ = xd + ki e."""
-    from fmu_build.definition import DiscreteDefinition
-
     xd = ca.SX.sym("xd", 1)
     u = ca.SX.sym("u", 1)
     p = ca.SX.sym("p", 2)
     t = ca.SX.sym("t")
     d = ca.SX.sym("d", 2)
     table = scheduled_pi_table(rows)
-    return DiscreteDefinition(
+    return Component(
+        kind="sampled",
         name=name,
         description="Gain-scheduled PI controller, a toy for the runtime tests",
-        xd=xd, u=u, p=p, t=t,
+        x=xd, u=u, p=p, t=t, Ts=1e-3,
         y=d[0] * u[0] + xd[0] + d[1],
-        xd_next=xd + p[0] * u[0],
-        xd0=p[1:2],
+        x_next=xd + p[0] * u[0],
+        x0=p[1:2],
         states=[Var("xi", "N", "Integrator state")],
         inputs=[Var("e", "m", "Control error", start=0.0)],
         outputs=[Var("F_d", "N", "Commanded force")],
         parameters=[Var("ki", "N/m", "Integral gain per sample", start=0.002),
                     Var("xi0", "N", "Initial integrator state", start=0.1)],
         checks=[Check(p[0], "integral gain ki must be positive")],
-        data=d, data_values=table, data_row=2,
+        table=Table(d, values=table, per_sample=True),
     )
 
 

@@ -14,7 +14,7 @@ import casadi as ca
 import pytest
 from fmpy import extract, read_model_description
 
-from fmu_build.definition import POSITIVE, Var, bound_checks
+from fmu_build.checks import POSITIVE, Range
 from fmu_build.validate import LogCapture, open_instance, status_of
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,7 +29,7 @@ FMUS = ROOT / "build" / "fmus"
 ])
 def test_bound_checks_hold_exactly_on_the_declared_closed_interval(lo, hi, inside, outside):
     s = ca.SX.sym("s")
-    f = ca.Function("c", [s], [ca.vertcat(*[c.expr for c in bound_checks(s, [Var("s", min=lo, max=hi)])])])
+    f = ca.Function("c", [s], [ca.vertcat(*[e for e, _ in Range(expr=s, name="s", lo=lo, hi=hi).conditions()])])
     for v in inside:
         assert all(float(c) > 0 for c in ca.vertsplit(f(v))), v
     for v in outside:
@@ -57,12 +57,17 @@ def test_every_declared_bound_is_the_runtime_check(fmu_name):
                 if bound is None:
                     continue
                 bound = float(bound)
-                for value, ok in ((bound, True), (math.nextafter(bound, direction), False)):
+                integer = v.type == "Integer"  # the nearest integer outside instead of one ulp
+                outside = bound + (1 if direction > 0 else -1) if integer else math.nextafter(bound, direction)
+                for value, ok in ((bound, True), (outside, False)):
                     log = LogCapture()
                     fmu = open_instance(d, md, "CS", log)
                     fmu.setupExperiment(startTime=0)
                     fmu.enterInitializationMode()
-                    fmu.setReal([v.valueReference], [value])
+                    if integer:
+                        fmu.setInteger([v.valueReference], [int(value)])
+                    else:
+                        fmu.setReal([v.valueReference], [value])
                     status = status_of(fmu.exitInitializationMode)
                     fired = f"{v.name} must" in log.text()
                     assert fired != ok, (v.name, value, log.text())
@@ -79,7 +84,8 @@ def test_parameter_ranges_reach_the_xml():
     assert float(by_name["K_tau[1]"].min) == 0.0 and float(by_name["fv[9]"].min) == 0.0
     assert float(by_name["m[9]"].min) == POSITIVE and float(by_name["K[1]"].min) == POSITIVE
     sensors = {v.name: v for v in read_model_description(str(FMUS / "Sensors.fmu")).modelVariables}
-    assert (float(sensors["quantize[8]"].min), float(sensors["quantize[8]"].max)) == (0.0, 1.0)
+    assert sensors["quantize[8]"].type == "Boolean" and sensors["quantize[8]"].min is None
+    assert sensors["encoder_bits"].type == "Integer" and int(sensors["encoder_bits"].min) == 1
 
 
 @pytest.mark.parametrize("fmu_name", ["Sensors", "CascadeStabilizer", "Supervisor", "Disturbance"])
