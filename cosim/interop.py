@@ -38,8 +38,10 @@ libcosimpy 0.0.6 notes: ``CosimObserver.time_series_real_samples`` trims its res
 counting zero step numbers and so drops the last sample when step 0 is included; this module
 calls ``cosim_observer_slave_get_real_samples`` itself and uses the count it returns. There
 is no Boolean time series in libcosimc (and an execution cannot be initialized without taking
-a step, so a last-value observer cannot sample t_0): recorded variables must be Real or
-Integer.
+a step, so a last-value observer cannot sample t_0): an explicitly requested variable must be
+Real or Integer; of the scenario's default recording the Boolean flags (``supervisor.enable``)
+are left out (``LibcosimRun.unrecorded``), and :func:`compare_results` compares the variables
+both recordings have.
 """
 
 from __future__ import annotations
@@ -225,12 +227,21 @@ class LibcosimRun:
         from libcosimpy.CosimObserver import CosimObserver
 
         resolved, s, ex = self.resolved, self.scenario, self.execution
+        explicit = record is not None
         if record is None:
             record = [r for r, _ in s.record]
             record += [r for r in metric_refs(s.metrics) if r not in record]
             if not record:
                 record = [(f, o) for f, m in resolved.models.items() for o in sorted(m.outputs)]
         self.recorded = list(dict.fromkeys(record))
+        self.unrecorded: list[str] = []
+        if not explicit:  # Boolean flags of the scenario's recording: no libcosim time series
+            def source(f, v):
+                src = self.conn_src.get((f, v)) if inputs == "source" else None
+                return src or (f, v)
+            keep = [r for r in self.recorded if _vtype(resolved.variable(*source(*r))) != "Boolean"]
+            self.unrecorded = [f"{f}.{v}" for f, v in self.recorded if (f, v) not in keep]
+            self.recorded = keep
         self.observed: list[_Observed] = []
         for f, v in self.recorded:
             src = self.conn_src.get((f, v)) if inputs == "source" else None
@@ -339,16 +350,22 @@ def first_inexact_step(step_size: float, n_steps: int, start_time: float = 0.0) 
 
 
 def compare_results(ours: SimulationResult, theirs: SimulationResult) -> dict:
-    """Row-by-row comparison of two recordings of the same variables on the same grid."""
-    if ours.names != theirs.names:
-        raise ValueError("the recordings name different variables")
-    if ours.values.shape != theirs.values.shape:
-        raise ValueError(f"shapes differ: {ours.values.shape} vs {theirs.values.shape}")
-    d = np.abs(ours.values - theirs.values)
+    """Row-by-row comparison of two recordings on the same grid, over the variables both have
+    (in the order of ``ours``; ``not_compared`` lists the others, e.g. the Boolean flags a
+    libcosim run cannot record)."""
+    common = [n for n in ours.names if n in set(theirs.names)]
+    if not common:
+        raise ValueError("the recordings have no variable in common")
+    a = ours.values[:, [ours.names.index(n) for n in common]]
+    b = theirs.values[:, [theirs.names.index(n) for n in common]]
+    if a.shape != b.shape:
+        raise ValueError(f"shapes differ: {a.shape} vs {b.shape}")
+    d = np.abs(a - b)
     j = int(np.nanargmax(d.max(axis=0))) if d.size else 0
     k = int(np.nanargmax(d[:, j])) if d.size else 0
     return {"max_abs_diff": float(np.nanmax(d)) if d.size else 0.0,
-            "worst_variable": ours.names[j] if d.size else None,
+            "worst_variable": common[j] if d.size else None,
             "worst_time_s": float(ours.time[k]) if d.size else None,
             "max_time_diff_s": float(np.max(np.abs(ours.time - theirs.time))),
-            "rows": int(d.shape[0]), "variables": int(d.shape[1])}
+            "rows": int(d.shape[0]), "variables": int(d.shape[1]),
+            "not_compared": sorted(set(ours.names) ^ set(theirs.names))}

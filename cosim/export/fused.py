@@ -245,7 +245,11 @@ def _start(resolved: ResolvedScenario, member: Member, name: str) -> float:
     if name in spec.parameters:
         return float(spec.parameters[name])
     v = member.info.variables[name]
-    return float(v.start) if v.start is not None else 0.0
+    if v.start is None:
+        return 0.0
+    if v.type == "Boolean":  # the XML's "true"/"false" (fmpy keeps the text)
+        return 1.0 if str(v.start).lower() in ("true", "1") else 0.0
+    return float(v.start)
 
 
 def _dependencies(fu: Fusion) -> dict[tuple[int, str], set[int]]:

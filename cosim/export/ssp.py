@@ -404,6 +404,10 @@ def fmpy_parameter_set(ssp: str | Path):
                 for p in ps.parameters:
                     q = Parameter(name=f"{comp.name}.{p.name}")
                     q.type, q.value = p.type, p.value
+                    if p.type == "Boolean":
+                        # fmpy 0.3 sets a Boolean as `value != 0.0`, so the SSD's literal
+                        # "false" would become true ("TODO: convert literals" in fmpy)
+                        q.value = str(p.value).lower() in ("true", "1")
                     out.parameters.append(q)
     return out
 

@@ -263,8 +263,9 @@ def _resolve_base(c: _Check, ref: str, key: str, spec_dir: Path) -> Scenario:
         raise c.err(key, f"{_show(ref)}: {e}", TOP_KEYS["base"]) from None
 
 
-def _param_ref(c: _Check, ref: str, key: str, resolved: ResolvedScenario):
-    """("fmu", [scalar names], [fmpy variables]) of a "fmu.param[1..n]" reference."""
+def _param_ref(c: _Check, ref: str, key: str, resolved: ResolvedScenario, real_only: bool = True):
+    """("fmu", [scalar names], [fmpy variables]) of a "fmu.param[1..n]" reference; a swept
+    axis needs Reals (``real_only``), a variant may also fix a Boolean or Integer."""
     fmu, dot, var = ref.partition(".")
     models = resolved.models
     if not dot or not var:
@@ -285,8 +286,9 @@ def _param_ref(c: _Check, ref: str, key: str, resolved: ResolvedScenario):
             raise c.err(key, f"unknown parameter {n!r} of component {fmu!r} "
                         f"({resolved.fmu_paths[fmu].name})", "a parameter or an input of " + fmu,
                         suggest(n, cands) or None)
-        if v.type != "Real":
-            raise c.err(key, f"{fmu}.{n} is {v.type}", "a Real parameter")
+        if real_only and v.type != "Real":
+            raise c.err(key, f"{fmu}.{n} is {v.type}",
+                        "a Real parameter (a Boolean or Integer is set in a variant)")
         out.append(v)
     return fmu, names, out
 
@@ -594,10 +596,11 @@ def load_spec(path: str | Path) -> SweepSpec:
             k3 = e.key if e.key.startswith(key) else f"{key} ({e.key})"
             raise c.err(k3, e.message, e.expected, e.hint) from None
         for ref, val in params.items():
-            fmu, names, variables = _param_ref(c, ref, f'{key}.parameters."{ref}"', res)
+            fmu, names, variables = _param_ref(c, ref, f'{key}.parameters."{ref}"', res, real_only=False)
             vals = val if isinstance(val, list) else [val]
             for var, v in zip(variables, vals):
-                check_physical(c, f'{key}.parameters."{ref}"', fmu, var, float(v), float(v))
+                if var.type == "Real":  # Booleans and Integers: resolve checked type and range
+                    check_physical(c, f'{key}.parameters."{ref}"', fmu, var, float(v), float(v))
         variants.append(Variant(vname, str(rv.get("description", "")), sc, key, params, files))
         resolved[vname] = res
 

@@ -33,7 +33,7 @@ fmu_dir = "{FMUS}"
 name = "sim"
 [[variants]]
 name = "no-coriolis"
-parameters = {{ "cascade.use_coriolis" = 0.0 }}
+parameters = {{ "cascade.use_coriolis" = false }}
 """
 
 MC = f"""
@@ -91,7 +91,7 @@ def test_rows_equal_single_cosim_runs(tmp_path, client):
                 'stop_time = 3.5\n\n[fmus.plant]\n'
                 f'parameters = {{ "m[9]" = {r["param:plant.m[9]"]!r} }}\n')
         if r["variant"] == "no-coriolis":
-            text += "\n[fmus.cascade]\nparameters = { use_coriolis = 0.0 }\n"
+            text += "\n[fmus.cascade]\nparameters = { use_coriolis = false }\n"
         f = tmp_path / f"run{r['run_id'].replace(':', '_')}.toml"
         f.write_text(text)
         single = run_scenario(f, out_dir=tmp_path / f"single{f.stem}", quiet=True, plots=False,
@@ -274,11 +274,11 @@ def test_common_factor_keeps_inertia_physical(tmp_path):
 
 def test_bad_variant_rejected(tmp_path):
     p = tmp_path / "bad.toml"
-    p.write_text(GRID.replace('"cascade.use_coriolis" = 0.0', '"cascade.use_coriolls" = 0.0'))
+    p.write_text(GRID.replace('"cascade.use_coriolis" = false', '"cascade.use_coriolls" = false'))
     with pytest.raises(SweepError) as ei:
         load_spec(p)
     assert ei.value.key.startswith("variants[2]") and "use_coriolis" in str(ei.value)
-    p.write_text(GRID.replace('"cascade.use_coriolis" = 0.0', '"plant.m[9]" = -1.0'))
+    p.write_text(GRID.replace('"cascade.use_coriolis" = false', '"plant.m[9]" = -1.0'))
     with pytest.raises(SweepError, match="mass must be positive"):
         load_spec(p)
 

@@ -6,7 +6,9 @@ Two references from before the split: ``data/scenarios_before_system_split.json`
 ``data/before_split/*.toml`` the self-contained scenario files of that time. The rewritten
 scenarios must equal both (the only difference allowed is the label ``limits.source``, which
 now names the layer the limits come from), and a run of the old and the new form gives the
-same series bit for bit.
+same series bit for bit. (When the on/off flags became FMI Booleans and encoder_bits an
+Integer, issue 12, their values in both references were rewritten from 0.0/1.0 to false/true
+and from 14.0 to 14; nothing else changed.)
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ def test_parameters_are_the_components_under_prefixed_names(fused_loop, resolved
     # the scenario's values (thesis-stabilization.toml), not the FMUs' defaults
     assert float(v["supervisor.T_f"].start) == 0.1
     assert float(v["disturbance.t_start[2]"].start) == 8.0
-    assert float(v["sensors.velocity_filter"].start) == 0.0
+    assert v["sensors.velocity_filter"].type == "Boolean" and v["sensors.velocity_filter"].start == "false"
     assert float(v["Ts"].start) == 0.001
     assert float(v["plant.h_int"].start) == float(plant["h_int"].start)
     # everything the scenario records is a variable of the fused FMU
