@@ -48,8 +48,8 @@ def fmi3_model_description(fmi2_xml: str, table=None) -> str:
     bounds, starts and dependencies as ``fmi2_xml`` (whose ``@GUID@`` placeholder is kept).
 
     ``table``: the compiled variable table (:func:`fmu_build.contract.variable_table`) the XML
-    was rendered from; its ``type`` column gives each variable's FMI 3 type (Float64,
-    Int32, Boolean)."""
+    was rendered from; with :data:`TYPED` its ``type`` column gives each variable's FMI 3 type
+    (Float64, Int32, Boolean), else every variable is a Float64 (Booleans 0/1)."""
     root = ET.fromstring(fmi2_xml.encode())
     out = ['<?xml version="1.0" encoding="UTF-8"?>', "<fmiModelDescription", '  fmiVersion="3.0"']
     for a2, a3 in (("modelName", "modelName"), ("guid", "instantiationToken"),
@@ -118,6 +118,10 @@ def _copy(el: ET.Element, indent: str) -> str:
 
 
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+# False until fmi3.c reads and writes Int32/Boolean variables through the variable table's
+# type column (rt_var_type, as fmi2.c does): until then the FMI 3 FMUs declare every variable,
+# flags included, as Float64 (0.0 / 1.0), which is what fmi3Get/SetFloat64 serve today.
+TYPED = False
 
 
 def _float64(v: ET.Element, vr_of_index: dict[int, str], type_: str = "Real") -> str:
@@ -125,7 +129,16 @@ def _float64(v: ET.Element, vr_of_index: dict[int, str], type_: str = "Real") ->
     if real is None:
         raise ValueError(f"variable {v.attrib['name']}: no {type_} element in the FMI 2 description")
     attrs = [f"{a}={quoteattr(v.attrib[a])}" for a in _VAR_ATTRS if a in v.attrib]
-    attrs += [f"{a}={quoteattr(real.attrib[a])}" for a in _REAL_ATTRS if a in real.attrib]
+    typed = dict(real.attrib)
+    if not TYPED and type_ != "Real":  # a flag or count served as a Float64
+        if "start" in typed:
+            x = typed["start"]
+            typed["start"] = {"true": "1.0", "false": "0.0"}[x] if x in ("true", "false") else repr(float(x))
+        for b in ("min", "max"):
+            if b in typed:
+                typed[b] = repr(float(typed[b]))
+        type_ = "Real"
+    attrs += [f"{a}={quoteattr(typed[a])}" for a in _REAL_ATTRS if a in typed]
     if "derivative" in real.attrib:  # FMI 2: index of the state; FMI 3: its value reference
         attrs.append(f'derivative="{vr_of_index[int(real.attrib["derivative"])]}"')
     return f"    <{_FMI3_TYPE[type_]} {' '.join(attrs)}/>"

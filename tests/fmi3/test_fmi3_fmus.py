@@ -38,6 +38,9 @@ def _inputs(md, stop: float = STOP) -> np.ndarray:
     sig = np.zeros(len(t), dtype=[("time", float)] + [(v.name, float) for v in ins])
     sig["time"] = t
     for k, v in enumerate(ins):
+        if v.type != "Real":  # a flag (FMI 2 Boolean, FMI 3 Float64 0/1): off, then on
+            sig[v.name] = (t >= stop / 2).astype(float)
+            continue
         sig[v.name] = float(v.start or 0.0) + 0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t)
     return sig
 
@@ -86,7 +89,14 @@ def test_fmpy_validates_the_fmi3_fmu_and_its_variables_equal_the_fmi2_ones(fmu3,
     fields = ("name", "valueReference", "causality", "variability", "initial", "unit", "min",
               "max", "start", "description")
     rows3 = [tuple(getattr(v, f) for f in fields) for v in md3.modelVariables]
-    rows2 = [tuple(getattr(v, f) for f in fields) for v in md2.modelVariables]
+
+    def as_float64(v, f):  # FMI 3 serves the FMI 2 Booleans/Integers as Float64 for now
+        x = getattr(v, f)
+        if v.type == "Real" or x is None or f not in ("start", "min", "max"):
+            return x
+        return {"true": "1.0", "false": "0.0"}[x] if x in ("true", "false") else repr(float(x))
+
+    rows2 = [tuple(as_float64(v, f) for f in fields) for v in md2.modelVariables]
     assert rows3 == rows2
     assert all(v.type == "Float64" for v in md3.modelVariables)
     # the derivative attribute names the same state (FMI 3 by value reference)

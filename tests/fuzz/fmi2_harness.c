@@ -237,7 +237,7 @@ static void check_outputs(fmi2Component c, const char* when) {
         double y = 0.0;
         fmi2Status s = get(c, &vr, 1, &y);
         if (s == fmi2OK && !isfinite(y))
-            fail("%s: fmi2GetReal(%s) returned fmi2OK with the value %g", when, M->names[vr], y);
+            fail("%s: fmi2GetReal(%s) returned fmi2OK with the value %g", when, M->variables[vr].name, y);
         if (s == fmi2Error) return; /* the instance is now in the error state */
     }
 }
@@ -267,7 +267,7 @@ static int case1(const char* uri) {
     BEGIN_CALL("fmi2Reset");
     fmi2Reset(c);
     start(c, 0.0);
-    EXPECT_REFUSED(set1(c, vr_step(), 1e-12), "fmi2SetReal(Ts = 1e-12)", M->names[vr_step()]);
+    EXPECT_REFUSED(set1(c, vr_step(), 1e-12), "fmi2SetReal(Ts = 1e-12)", M->variables[vr_step()].name);
     BEGIN_CALL("fmi2Reset");
     fmi2Reset(c);
     start(c, 0.0);
@@ -344,7 +344,7 @@ static int case2(const char* uri) {
         BEGIN_CALL("fmi2Reset");
         fmi2Reset(c);
         start(c, 0.0);
-        EXPECT_REFUSED(set1(c, vr_step(), 1e-300), "fmi2SetReal(Ts = 1e-300)", M->names[vr_step()]);
+        EXPECT_REFUSED(set1(c, vr_step(), 1e-300), "fmi2SetReal(Ts = 1e-300)", M->variables[vr_step()].name);
         /* should the FMU have accepted it: the 1 ms step must not convert 1e297 to an integer */
         finish_init(c);
         do_step(c, 0.0, 1e-3);
@@ -377,7 +377,7 @@ static int case3(const char* uri) {
     c = instantiate(fmi2CoSimulation, uri);
     start(c, 0.0);
     EXPECT_REFUSED(set1(c, vr_step(), zero), "fmi2SetReal(Ts = 0) in initialization mode",
-                   M->names[vr_step()]);
+                   M->variables[vr_step()].name);
     vr = vr_y(0);
     get(c, &vr, 1, &y); /* the old runtime converted NaN = 0 / 0 to long long here */
     BEGIN_CALL("fmi2Reset");
@@ -708,7 +708,7 @@ static void op_get_real(seq* q) {
     if (s == fmi2OK)
         for (i = 0; i < n; i++)
             if (!isfinite(v[i]))
-                fail("fmi2GetReal returned fmi2OK with %s = %g", M->names[vr[i]], v[i]);
+                fail("fmi2GetReal returned fmi2OK with %s = %g", M->variables[vr[i]].name, v[i]);
 }
 
 /* Reads time and states (only when the instance is believed readable). */
@@ -912,7 +912,7 @@ static void op_me(seq* q) {
         if (s == fmi2OK)
             for (i = 0; i < n; i++)
                 if (!isfinite(dx[i]))
-                    fail("fmi2GetDerivatives returned fmi2OK with der(%s) = %g", M->names[vr_x(i)], dx[i]);
+                    fail("fmi2GetDerivatives returned fmi2OK with der(%s) = %g", M->variables[vr_x(i)].name, dx[i]);
         break;
     case 6: {
         fmi2Boolean enter = 0, term = 0;
