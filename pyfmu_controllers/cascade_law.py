@@ -44,7 +44,7 @@ from . import weights as W
 from fmu_build.checks import nonnegative, positive
 from fmu_build.contract import Component, Signals
 
-from .laws import sampled_law
+from .laws import ANGLE, RATE, sampled_law
 from .tvlqr_law import robot_gravity
 
 N_Q = 9
@@ -90,17 +90,21 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
     src_cart = W.SIMULATION.cartesian.source if variant == "simulation" else W.EXPERIMENT.cartesian.source
 
     u = Signals("input")
-    q = u.vector("q_meas", N_Q, "rad", "measured joint angle")
-    qd = u.vector("qd_meas", N_Q, "rad/s", "measured joint velocity")
+    q = u.vector("q_meas", N_Q, "rad", "measured angle of joint", labels=ANGLE)
+    qd = u.vector("qd_meas", N_Q, "rad/s", "measured velocity of joint", labels=RATE)
     enable = u.flag("enable", "true: cascade active (from the supervisor, 4.3); false: integrators and desired "
                     "trajectory held")
 
     xs = Signals("state")
-    descr = ["1 while the integrators run", "integrator of r_x - r0_x (4.15d)", "integrator of r_y - r0_y (4.15c)",
-             "desired r_x (integrated, 4.2.3)", "desired r_y (integrated, 4.2.3)",
-             "desired rd_x (integrated, 4.2.3)", "desired rd_y (integrated, 4.2.3)"]
-    units = ["", "m.s", "m.s", "m", "m", "m/s", "m/s"]
-    syms = [xs.scalar(n, un, d, 0.0) for n, un, d in zip(STATE_NAMES, units, descr)]
+    descr = ["integrator of the tool position error r_x - r0_x (4.15d)",
+             "integrator of the tool position error r_y - r0_y (4.15c)",
+             "desired tool position r_x, integrated from the desired acceleration (4.2.3)",
+             "desired tool position r_y, integrated from the desired acceleration (4.2.3)",
+             "desired tool velocity rd_x, integrated from the desired acceleration (4.2.3)",
+             "desired tool velocity rd_y, integrated from the desired acceleration (4.2.3)"]
+    units = ["m.s", "m.s", "m", "m", "m/s", "m/s"]
+    syms = [xs.flag(STATE_NAMES[0], "true while the integrators and the desired trajectory run", False)]
+    syms += [xs.scalar(n, un, d, 0.0) for n, un, d in zip(STATE_NAMES[1:], units, descr)]
     active, rI, r_d_state, rd_d_state = syms[0], ca.vertcat(*syms[1:3]), ca.vertcat(*syms[3:5]), ca.vertcat(*syms[5:7])
 
     p = Signals("parameter")
@@ -192,10 +196,11 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
 
     y = ca.vertcat(tau, a, r_d, rd_d, dz, dzd, r)
     ys = Signals("output")
-    ys.vector("tau", N_R, "N.m", "joint torque u_cart (4.25)")
-    ys.vector("rdd_d", 2, "m/s2", "desired acceleration of the tool attachment point (4.16), x/y")
-    ys.vector("r_d", 3, "m", "desired position of the tool attachment point (4.2.3)")
-    ys.vector("rd_d", 3, "m/s", "desired velocity of the tool attachment point (4.2.3)")
+    ys.vector("tau", N_R, "N.m", "joint torque u_cart of the inner loop (4.25), joint")
+    ys.vector("rdd_d", 2, "m/s2", "desired acceleration of the tool attachment point from the outer LQRs "
+              "(4.16), 1 = x, 2 = y, entry")
+    ys.vector("r_d", 3, "m", "desired position of the tool attachment point (4.2.3), 1 = x, 2 = y, 3 = z, entry")
+    ys.vector("rd_d", 3, "m/s", "desired velocity of the tool attachment point (4.2.3), 1 = x, 2 = y, 3 = z, entry")
     # dz = [r - r_d; d_eps] (4.20) mixes a position error (m) with the vector part of the
     # orientation-error quaternion (dimensionless), dzd a velocity (m/s) with an angular one
     for k in (1, 2, 3):
@@ -209,7 +214,8 @@ def cascade_law(pset: ParameterSet | None = None, variant: str = "simulation", T
                   f"{_AXES[k - 1]} in frame 0 [dzd of 5.7]")
     for k in (4, 5, 6):
         ys.scalar(f"e_zd[{k}]", "rad/s", f"angular velocity error of the tool, {_AXES[k - 4]} in frame 0 [dzd of 5.7]")
-    ys.vector("r_meas", 3, "m", "tool attachment point r = FK(q_meas)")
+    ys.vector("r_meas", 3, "m", "tool attachment point r = FK(q_meas) from the measured angles, 1 = x, 2 = y, 3 = z, "
+              "entry")
     xd0 = ca.SX.zeros(len(STATE_NAMES))
     checks = [nonnegative(B_t[i], f"B_tilde[{i + 1}]") for i in range(N_R)]
     checks += [nonnegative(lam_max, "sr_lambda_max"), positive(mu0, "sr_mu0")]

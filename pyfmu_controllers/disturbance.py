@@ -36,7 +36,7 @@ def disturbance_law(pulses=W.DISTURBANCE_PULSES_SIMULATION, n_pulses: int = N_PU
     on = ca.logic_and(t >= ts - Ts / 2, t < ts + dur - Ts / 2)
     y = ca.vertcat(ca.sum1(on * Fx), ca.sum1(on * Fy))
     ys = Signals("output")
-    ys.vector("F_ext", 2, "N", "disturbance force on the rod end (2.18), component")
+    ys.vector("F_ext", 2, "N", "disturbance force on the rod end (2.18), 1 = along x0, 2 = along y0, component")
     bounds = [nonnegative(dur[i], f"duration[{i + 1}]") for i in range(n_pulses)]
     return sampled_law("Disturbance", "Rectangular disturbance force pulses on the rod end F_ext (thesis 5.3)", Ts, t,
                        Signals("state"), Signals("input"), p, ys, y, ca.SX(0, 1), checks=bounds)

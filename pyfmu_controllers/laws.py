@@ -28,7 +28,11 @@ import numpy as np
 from fmu_build.contract import SAMPLED, Component, Signals, select_parameters
 from fmu_build.model.parameters import ParameterSet, validity_conditions
 
-__all__ = ["NumericModel", "sampled_law", "unpack"]
+__all__ = ["ANGLE", "NumericModel", "RATE", "sampled_law", "unpack"]
+
+# Joints 8 and 9 of the measured/desired vectors are the pendulum's two angles (Table 2.1)
+ANGLE = {8: "pendulum angle 1, about the tool axis", 9: "pendulum angle 2"}
+RATE = {8: "rate of pendulum angle 1", 9: "rate of pendulum angle 2"}
 
 
 def sampled_law(name: str, description: str, Ts: float, t: ca.SX, xs: Signals, u: Signals, p: Signals,

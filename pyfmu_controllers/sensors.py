@@ -28,7 +28,7 @@ from . import weights as W
 from fmu_build.checks import Range, positive
 from fmu_build.contract import INTEGER, Component, Signals
 
-from .laws import sampled_law
+from .laws import ANGLE, RATE, sampled_law
 
 N_Q = 9
 
@@ -40,12 +40,12 @@ def sensor_law(Ts: float = W.TS, quantize_joints=(), offsets=None, velocity_filt
     for j in quantize_joints:
         qflag[j - 1] = 1.0
     u = Signals("input")
-    q = u.vector("q", N_Q, "rad", "true joint angle (plant)")
-    qd = u.vector("qd", N_Q, "rad/s", "true joint velocity (plant)")
+    q = u.vector("q", N_Q, "rad", "true angle (from the plant) of joint", labels=ANGLE)
+    qd = u.vector("qd", N_Q, "rad/s", "true velocity (from the plant) of joint", labels=RATE)
     xs = Signals("state")
-    init = xs.scalar("initialized", "", "1 after the first sample, 0 before (the filter state is initialized by 6.3)",
-                     0.0)
-    xf = xs.vector("x_filter", N_Q, "rad/s", "D-T1 filter state x_qd (6.2), joint", 0.0)
+    init = xs.flag("initialized", "true after the first sample, false before (the filter state is then "
+                   "initialized by 6.3)", False)
+    xf = xs.vector("x_filter", N_Q, "rad/s", "state x_qd of the D-T1 velocity filter (6.2) of joint", 0.0)
     p = Signals("parameter")
     qz = p.vector("quantize", N_Q, "", "true: quantize the measured angle of joint", qflag, "5.1: joints 8, 9",
                   type="Boolean", labels={8: "pendulum angle 1", 9: "pendulum angle 2"})
@@ -70,8 +70,8 @@ def sensor_law(Ts: float = W.TS, quantize_joints=(), offsets=None, velocity_filt
     xd_next = ca.vertcat(1, e * x_eff - c * (1 - e) * q_meas)  # (6.2b)
     y = ca.vertcat(q_meas, qd_meas)
     ys = Signals("output")
-    ys.vector("q_meas", N_Q, "rad", "measured joint angle")
-    ys.vector("qd_meas", N_Q, "rad/s", "measured (filtered) joint velocity")
+    ys.vector("q_meas", N_Q, "rad", "measured angle of joint", labels=ANGLE)
+    ys.vector("qd_meas", N_Q, "rad/s", "measured (filtered) velocity of joint", labels=RATE)
     checks = [positive(T1, "T1"), Range(expr=bits, name="encoder_bits", lo=1.0)]
     return sampled_law("Sensors", "Sensor model: encoder quantization, calibration offsets and D-T1 velocity filter "
                        "of the measured joint angles and velocities", Ts, t, xs, u, p, ys, y, xd_next, checks=checks)

@@ -27,7 +27,7 @@ from . import weights as W
 from fmu_build.checks import nonnegative, positive
 from fmu_build.contract import INTEGER, Component, Signals
 
-from .laws import sampled_law
+from .laws import ANGLE, RATE, sampled_law
 
 N_Q = 9
 N_R = 7
@@ -38,13 +38,14 @@ def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: 
     pset = pset or load_parameter_set()
     u = Signals("input")
     finished = u.flag("finished", "true once the swing-up trajectory is over (from the TVLQR)")
-    q = u.vector("q_meas", N_Q, "rad", "measured joint angle")
-    tau_su = u.vector("tau_su", N_R, "N.m", "torque of the swing-up TVLQR u_su")
-    tau_cart = u.vector("tau_cart", N_R, "N.m", "torque of the cascade u_cart")
+    q = u.vector("q_meas", N_Q, "rad", "measured angle of joint", labels=ANGLE)
+    tau_su = u.vector("tau_su", N_R, "N.m", "torque u_su of the swing-up TVLQR, joint")
+    tau_cart = u.vector("tau_cart", N_R, "N.m", "torque u_cart of the cascade stabilizer, joint")
     xs = Signals("state")
-    n_sw = xs.scalar("n_switch", "", "samples since the switch k - k_f (-1 before the switch)", -1.0)
-    e_prev = xs.scalar("e_prev", "m", "r_y - r0_y at the previous sample", 0.0)
-    has_prev = xs.scalar("has_prev", "", "1 once e_prev holds a sample", 0.0)
+    n_sw = xs.scalar("n_switch", "", "number of samples since the switch, k - k_f (-1 before the switch)", -1.0,
+                     type=INTEGER)
+    e_prev = xs.scalar("e_prev", "m", "tool position error r_y - r0_y at the previous sample (4.30)", 0.0)
+    has_prev = xs.flag("has_prev", "true once e_prev holds a sample", False)
     p = Signals("parameter")
     T_f = p.scalar("T_f", "s", "fade time T_f (4.31)", W.FADE_TIME, "thesis 4.3")
     q_max = p.scalar("q_switch_max", "rad", "switch only while |q8|, |q9| < q_switch_max (4.30)",
@@ -72,10 +73,10 @@ def supervisor_law(pset: ParameterSet | None = None, Ts: float = W.TS, t_force: 
     y = ca.vertcat(tau, enable, phase, w)
     xd_next = ca.vertcat(ca.if_else(n >= 0, n + 1, -1), e, 1)
     ys = Signals("output")
-    ys.vector("tau", N_R, "N.m", "joint torque to the plant (4.31)")
+    ys.vector("tau", N_R, "N.m", "joint torque to the plant (4.31), joint")
     ys.flag("enable", "true from the sample after the switch k_f on: enables the cascade (4.3)")
     ys.scalar("phase", "", "0 swing-up, 1 fading, 2 cascade", type=INTEGER)
-    ys.scalar("fade", "", "fade weight of u_cart in (4.31)")
+    ys.scalar("fade", "", "fade weight w of u_cart in the torque (4.31), 0 to 1")
     checks = [positive(T_f, "T_f"), positive(q_max, "q_switch_max"), nonnegative(band, "r_y_band")]
     return sampled_law("Supervisor", "Supervisor: switches from the swing-up TVLQR to the cascade stabilizer and fades "
                        "the joint torque between them (thesis 4.3)", Ts, t, xs, u, p, ys, y, xd_next, P=P,

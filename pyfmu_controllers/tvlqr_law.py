@@ -25,7 +25,7 @@ from fmu_build.model.parameters import ParameterSet, Params, load_parameter_set
 from fmu_build.checks import nonnegative
 from fmu_build.contract import Component, Signals, Table
 
-from .laws import sampled_law
+from .laws import ANGLE, RATE, sampled_law
 from .weights import TS
 
 N_Q = 9
@@ -56,12 +56,13 @@ def tvlqr_law(pset: ParameterSet | None = None, t1: float = 2.0, Ts: float = TS,
     """The TVLQR law; ``t1`` is the default of the end time of the swing-up trajectory."""
     pset = pset or load_parameter_set()
     u = Signals("input")
-    q = u.vector("q_meas", N_Q, "rad", "measured joint angle")
-    qd = u.vector("qd_meas", N_Q, "rad/s", "measured joint velocity")
+    q = u.vector("q_meas", N_Q, "rad", "measured angle of joint", labels=ANGLE)
+    qd = u.vector("qd_meas", N_Q, "rad/s", "measured velocity of joint", labels=RATE)
     w = Signals("table")
-    x_d = ca.vertcat(w.vector("q_d", N_Q, "rad", "desired joint angle (trajectory, 3.3)"),
-                     w.vector("qd_d", N_Q, "rad/s", "desired joint velocity (trajectory, 3.3)"))
-    u_d = w.vector("tau_d", N_U, "N.m", "desired torque u_d,su (trajectory, 3.3)")
+    x_d = ca.vertcat(w.vector("q_d", N_Q, "rad", "desired angle (swing-up trajectory, 3.3) of joint", labels=ANGLE),
+                     w.vector("qd_d", N_Q, "rad/s", "desired velocity (swing-up trajectory, 3.3) of joint",
+                              labels=RATE))
+    u_d = w.vector("tau_d", N_U, "N.m", "desired torque u_d,su (swing-up trajectory, 3.3) of joint")
     K = w.matrix("K", N_U, N_X, "", "TVLQR gain K_su (4.2b)")
     p = Signals("parameter")
     t1_ = p.scalar("t1", "s", "end time of the swing-up trajectory (finished = t >= t1)", t1, "trajectory")
@@ -76,8 +77,8 @@ def tvlqr_law(pset: ParameterSet | None = None, t1: float = 2.0, Ts: float = TS,
     finished = ca.if_else(t >= t1_ - Ts / 2, 1, 0)
     y = ca.vertcat(tau, u_lqr, finished)
     ys = Signals("output")
-    ys.vector("tau", N_U, "N.m", "joint torque u_su (4.8a)")
-    ys.vector("u_lqr", N_U, "N.m", "LQR part u_LQR,su = K (x - x_d) (4.8b)")
+    ys.vector("tau", N_U, "N.m", "joint torque u_su of the TVLQR (4.8a), joint")
+    ys.vector("u_lqr", N_U, "N.m", "feedback part u_LQR,su = K (x - x_d) of the torque (4.8b), joint")
     ys.flag("finished", "true once the swing-up trajectory is over (t >= t1), signal to the supervisor (4.3)")
     return sampled_law("TVLQR", "Time-variant LQR along the swing-up trajectory (thesis 4.1, 4.8)", Ts, t,
                        Signals("state"), u, p, ys, y, ca.SX(0, 1), P=P, checks=[nonnegative(t1_, "t1")],

@@ -140,7 +140,7 @@ def elastic_plant(pset: ParameterSet | None = None) -> Component:
     u = ca.SX.sym("u", 9)
     q0, qd0 = _initial_joint_state(p, pset)
     K_tau = _add(p, ca.SX.sym("K_tau", 7), [
-        Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j} "
+        Var(f"K_tau[{j}]", "1", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j} "
             "(0 with D_tau = 0: tau is the motor torque)", 0.0, min=0.0) for j in range(1, 8)])
     D_tau = _add(p, ca.SX.sym("D_tau", 7), [
         Var(f"D_tau[{j}]", "N.m.s/rad", f"joint torque controller (4.27): damping epsilon D_tau of "
@@ -181,7 +181,7 @@ def quasi_static_plant(pset: ParameterSet | None = None) -> Component:
     tau, F = u[:7], u[7:]
     q0, qd0 = _initial_joint_state(p, pset)
     K_tau = _add(p, ca.SX.sym("K_tau", 7), [
-        Var(f"K_tau[{j}]", "", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
+        Var(f"K_tau[{j}]", "1", f"joint torque controller (4.27): torque feedback gain K_tau of joint {j}; "
             "the links feel the rotor inertia B / (1 + K_tau) (0: tau is the motor torque)", 0.0, min=0.0)
         for j in range(1, 8)])
     K_tau_list = ca.vertsplit(K_tau)

@@ -54,7 +54,7 @@ def test_no_library_is_needed_and_units_are_written_out():
             assert "unit=" in decl.replace(" ", ""), f"{f.name}: {decl.strip()[:80]} has no unit"
 
 
-# Every model and block is either translated and checked (fmu_build.from_modelica.MODELS, see
+# Every model and block is either translated and checked (sip_plants.from_modelica.MODELS, see
 # and tests/modelica/conftest.py CONTINUOUS, see test_translation.py) or listed here with the reason pymoca cannot translate it; the reason is
 # verified, and the class must still parse and flatten.
 NOT_TRANSLATED = {  # class -> pymoca's first error (sample() is the one behind all of them)

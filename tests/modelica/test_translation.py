@@ -4,7 +4,7 @@ At 50 random states, inputs and friction (and joint torque loop) parameters, the
 fmu_build/model are put into pymoca's DAE residual F(x, xdot, z, u, p) and the algebraic
 variables z are solved (Gauss-Newton on all equations): the residual must vanish to 1e-9
 relative. A negative control shows that a wrong derivative does not pass. A model pymoca
-cannot translate fails here with pymoca's message (fmu_build.from_modelica.ModelicaError).
+cannot translate fails here with pymoca's message (sip_plants.from_modelica.ModelicaError).
 """
 
 from __future__ import annotations
