@@ -58,6 +58,12 @@ const rt_variable* rt_find_kind(const rt_model* m, rt_var_kind kind, int index) 
     return 0;
 }
 
+/* The value reference of the index-th variable of a kind ((unsigned)-1 if there is none). */
+static unsigned vr_of(const rt_model* m, rt_var_kind kind, int index) {
+    const rt_variable* v = rt_find_kind(m, kind, index);
+    return v ? v->vr : (unsigned)-1;
+}
+
 const char* rt_kind_var_name(const rt_model* m, rt_var_kind kind, int index) {
     const rt_variable* v = rt_find_kind(m, kind, index);
     return v ? v->name : "?";
@@ -429,7 +435,7 @@ int rt_derivatives(rt_instance* S) {
     if (eval_ode(S, S->x, S->xdot) != RT_OK) return RT_ERROR;
     for (i = 0; i < S->m->nx; i++)
         if (!isfinite(S->xdot[i]))
-            return rt_report_non_finite(S, (unsigned)(1 + S->m->nx + i), S->xdot[i]);
+            return rt_report_non_finite(S, vr_of(S->m, V_DX, i), S->xdot[i]);
     S->xdot_ok = 1;
     return RT_OK;
 }
@@ -452,7 +458,7 @@ int rt_outputs(rt_instance* S) {
     if (m->ny > 0 && call(S, &m->out, "out", n, in, 1, out) != RT_OK) return RT_ERROR;
     for (i = 0; i < m->ny; i++) /* never a silent NaN or Inf: the importer gets a status */
         if (!isfinite(S->y[i]))
-            return rt_report_non_finite(S, (unsigned)(1 + m->nx + rt_n_der(m) + m->nu + i), S->y[i]);
+            return rt_report_non_finite(S, vr_of(m, V_Y, i), S->y[i]);
     S->y_ok = 1;
     return RT_OK;
 }
