@@ -31,6 +31,10 @@ def _unzipped(path) -> str:
     return extract(str(path))
 
 
+# on/off inputs: FMI 2 Booleans, served as Float64 0/1 by the FMI 3 FMUs for now
+FLAG_INPUTS = ("enable", "finished")
+
+
 def _inputs(md, stop: float = STOP) -> np.ndarray:
     """The same smooth input signal for both versions: start + 0.1 sin(2 pi (k+1) 7 t)."""
     ins = [v for v in md.modelVariables if v.causality == "input"]
@@ -38,7 +42,7 @@ def _inputs(md, stop: float = STOP) -> np.ndarray:
     sig = np.zeros(len(t), dtype=[("time", float)] + [(v.name, float) for v in ins])
     sig["time"] = t
     for k, v in enumerate(ins):
-        if v.type != "Real":  # a flag (FMI 2 Boolean, FMI 3 Float64 0/1): off, then on
+        if v.type not in ("Real", "Float64") or v.name in FLAG_INPUTS:  # a flag: off, then on
             sig[v.name] = (t >= stop / 2).astype(float)
             continue
         sig[v.name] = float(v.start or 0.0) + 0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t)
@@ -59,10 +63,12 @@ def _simulate(path, fmi_type: str, stop: float = STOP):
 
 
 def _compare(r3, r2, stop: float = STOP):
-    assert r3.dtype.names == r2.dtype.names
+    # fmpy orders the columns by type (FMI 2 Booleans/Integers after the Reals): compare by name
+    assert sorted(r3.dtype.names) == sorted(r2.dtype.names)
     assert len(r3) == len(r2) == round(stop / STEP) + 1
     for name in r2.dtype.names:
-        np.testing.assert_allclose(r3[name], r2[name], rtol=1e-12, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(r3[name].astype(float), r2[name].astype(float), rtol=1e-12, atol=1e-12,
+                                   err_msg=name)
 
 
 # ------------------------------------------------------------------ model description
