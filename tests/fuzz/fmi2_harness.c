@@ -191,14 +191,58 @@ static fmi2Status finish_init(fmi2Component c) {
     return fmi2ExitInitializationMode(c);
 }
 
+/* The type of a value reference from the model's generated variable table (Real if unknown):
+ * flags are Booleans, counts Integers, and each is read and written with its own function. */
+static int vr_type(unsigned vr) {
+    return vr < M->n_variables && M->variables[vr].vr == vr ? (int)M->variables[vr].type : RT_REAL;
+}
+
 static fmi2Status set1(fmi2Component c, unsigned vr, double v) {
+    int t = vr_type(vr);
+    if (t == RT_BOOLEAN) {
+        fmi2Boolean b = v != 0.0 ? fmi2True : fmi2False;
+        BEGIN_CALL("fmi2SetBoolean");
+        return fmi2SetBoolean(c, &vr, 1, &b);
+    }
+    if (t == RT_INTEGER) {
+        fmi2Integer k = (fmi2Integer)(v > 1e9 ? 1e9 : v < -1e9 ? -1e9 : v);
+        BEGIN_CALL("fmi2SetInteger");
+        return fmi2SetInteger(c, &vr, 1, &k);
+    }
     BEGIN_CALL("fmi2SetReal");
     return fmi2SetReal(c, &vr, 1, &v);
 }
 
+/* fmi2GetReal of all vr at once when they are Reals, else each with its type's getter. */
 static fmi2Status get(fmi2Component c, const unsigned* vr, size_t n, double* v) {
-    BEGIN_CALL("fmi2GetReal");
-    return fmi2GetReal(c, vr, n, v);
+    size_t i;
+    int all_real = 1;
+    for (i = 0; i < n; i++)
+        if (vr_type(vr[i]) != RT_REAL) all_real = 0;
+    if (all_real) {
+        BEGIN_CALL("fmi2GetReal");
+        return fmi2GetReal(c, vr, n, v);
+    }
+    for (i = 0; i < n; i++) {
+        fmi2Status s;
+        int t = vr_type(vr[i]);
+        if (t == RT_BOOLEAN) {
+            fmi2Boolean b = fmi2False;
+            BEGIN_CALL("fmi2GetBoolean");
+            s = fmi2GetBoolean(c, &vr[i], 1, &b);
+            v[i] = b ? 1.0 : 0.0;
+        } else if (t == RT_INTEGER) {
+            fmi2Integer k = 0;
+            BEGIN_CALL("fmi2GetInteger");
+            s = fmi2GetInteger(c, &vr[i], 1, &k);
+            v[i] = (double)k;
+        } else {
+            BEGIN_CALL("fmi2GetReal");
+            s = fmi2GetReal(c, &vr[i], 1, &v[i]);
+        }
+        if (s != fmi2OK) return s;
+    }
+    return fmi2OK;
 }
 
 static fmi2Status do_step(fmi2Component c, double t0, double H) {
@@ -676,15 +720,50 @@ static double start_of(unsigned vr) {
     return 0.0;
 }
 
+/* A Boolean or Integer input or parameter set with its own function: mostly a valid value,
+ * sometimes a Boolean that is neither fmi2True nor fmi2False (refused). Returns 0 if the
+ * model has none. */
+static int op_set_typed(seq* q) {
+    unsigned cand[64], vr;
+    int n = 0, k;
+    fmi2Status s;
+    for (k = (int)vr_u(0); k < (int)n_vr() && n < 64; k++)
+        if (vr_type((unsigned)k) != RT_REAL &&
+            !((unsigned)k >= vr_y(0) && (unsigned)k < vr_y(0) + (unsigned)M->ny)) /* not outputs */
+            cand[n++] = (unsigned)k;
+    if (n == 0) return 0;
+    vr = cand[rint_below(n)];
+    if (vr_type(vr) == RT_BOOLEAN) {
+        fmi2Boolean b = chance(0.1) ? 2 + rint_below(5) : rint_below(2);
+        TRACE("  fmi2SetBoolean(vr %u = %d)\n", vr, (int)b);
+        BEGIN_CALL("fmi2SetBoolean");
+        s = fmi2SetBoolean(q->c, &vr, 1, &b);
+    } else {
+        const rt_variable* var = &M->variables[vr];
+        double start = var->kind == V_P ? M->p_start[var->index] : M->u_start[var->index];
+        fmi2Integer v = chance(0.1) ? -rint_below(100) : (fmi2Integer)start;
+        TRACE("  fmi2SetInteger(vr %u = %d)\n", vr, (int)v);
+        BEGIN_CALL("fmi2SetInteger");
+        s = fmi2SetInteger(q->c, &vr, 1, &v);
+    }
+    status_seen(q, s);
+    return 1;
+}
+
 static void op_set_real(seq* q) {
     unsigned vr[8];
     double v[8];
     int i, n = 1 + rint_below(8), odd = chance(0.2); /* mostly calls an importer would make */
     fmi2Status s;
+    if (chance(0.15) && op_set_typed(q)) return;
     for (i = 0; i < n; i++) {
-        if (chance(0.6) && M->nu > 0) vr[i] = vr_u(rint_below(M->nu));
-        else if (chance(0.3)) vr[i] = vr_step();
-        else vr[i] = odd ? random_vr() : vr_u(0) + (unsigned)rint_below((int)(n_vr() - vr_u(0)));
+        int tries = 0;
+        do {
+            if (chance(0.6) && M->nu > 0) vr[i] = vr_u(rint_below(M->nu));
+            else if (chance(0.3)) vr[i] = vr_step();
+            else vr[i] = odd ? random_vr() : vr_u(0) + (unsigned)rint_below((int)(n_vr() - vr_u(0)));
+        } while (!odd && vr_type(vr[i]) != RT_REAL && ++tries < 50); /* flags: op_set_typed */
+        if (!odd && vr_type(vr[i]) != RT_REAL) vr[i] = vr_step();
         if (vr[i] == vr_step()) v[i] = odd ? step_value() : chance(0.5) ? M->step_start : 5e-4;
         else if (odd) v[i] = any_value(start_of(vr[i]));
         else v[i] = start_of(vr[i]) * (1.0 + 0.1 * (runit() - 0.5)) + 0.1 * (runit() - 0.5);
@@ -702,8 +781,7 @@ static void op_get_real(seq* q) {
     fmi2Status s;
     for (i = 0; i < n; i++) vr[i] = chance(0.5) && M->ny ? vr_y(rint_below(M->ny)) : random_vr();
     TRACE("  fmi2GetReal(%d values, first vr %u)\n", n, vr[0]);
-    BEGIN_CALL("fmi2GetReal");
-    s = fmi2GetReal(q->c, vr, (size_t)n, v);
+    s = get(q->c, vr, (size_t)n, v); /* typed where a variable is a flag or a count */
     status_seen(q, s);
     if (s == fmi2OK)
         for (i = 0; i < n; i++)
@@ -718,8 +796,7 @@ static int read_state(seq* q, double* out) {
     fmi2Status s;
     vr[0] = 0;
     for (i = 1; i < n; i++) vr[i] = vr_x(i - 1);
-    BEGIN_CALL("fmi2GetReal");
-    s = fmi2GetReal(q->c, vr, (size_t)n, out);
+    s = get(q->c, vr, (size_t)n, out);
     status_seen(q, s);
     return s == fmi2OK ? n : 0;
 }
