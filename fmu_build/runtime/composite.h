@@ -10,7 +10,8 @@
  * The generated fused_model.c provides the composite rt_model_info, the component table
  * and the exchange (cx_exchange_plan). */
 /* Contract with fmi2.c (kept unchanged, hardened elsewhere): besides the renamed functions
- * below it may call rt_log, rt_mode_name, rt_classify, rt_var_name, rt_n_vr, rt_n_der,
+ * below it may call rt_log, rt_mode_name, rt_classify, rt_var_name, rt_var_type,
+ * rt_type_name, rt_find_kind, rt_kind_var_name (lookups in the variable table), rt_n_vr, rt_n_der,
  * rt_invalidate, rt_state_size/_write/_check on the composite instance (cosim export checks
  * this with nm after compiling), and touch S->t, S->h, S->u, S->p, S->x (read), S->mode,
  * S->x0_pending, S->log_mask directly; S->data belongs to the composite layer. */
