@@ -35,7 +35,7 @@ from fmu_build.model.parameters import parameter_layout, symbolic, validity_cond
 
 from .units import derivative_unit
 from .checks import (POSITIVE, Check, PositiveDefinite, Range, bounded, conditions, nonnegative,
-                     positive, range_message, unit_interval)
+                     positive, unit_interval)
 
 __all__ = ["BOOLEAN", "INTEGER", "POSITIVE", "REAL", "Check", "Component", "PositiveDefinite",
            "Range", "Signals", "Table", "Var", "VariableRow", "bounded", "nonnegative", "positive",

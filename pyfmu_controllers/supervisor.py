@@ -27,7 +27,7 @@ from . import weights as W
 from fmu_build.checks import nonnegative, positive
 from fmu_build.contract import INTEGER, Component, Signals
 
-from .laws import ANGLE, RATE, sampled_law
+from .laws import ANGLE, sampled_law
 
 N_Q = 9
 N_R = 7

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from fmu_build.checks import Check, PositiveDefinite, Range, conditions
+from fmu_build.checks import Check, PositiveDefinite, conditions
 from fmu_build.contract import (BOOLEAN, INTEGER, KIND_CODES, TYPE_CODES, Component, Signals, Var,
                                 select_parameters, variable_table)
 from fmu_catalog import FMU_NAMES
