@@ -47,26 +47,50 @@ def _signal(k: int, start, t: float) -> float:
     return float(start or 0.0) + 0.1 * np.sin(2 * np.pi * (k + 1) * 7 * t)
 
 
+_ACCESSOR = {"Float64": "Float64", "Real": "Real", "Int32": "Int32", "Integer": "Integer",
+             "Boolean": "Boolean"}
+
+
+def _count(v) -> int:
+    return int(np.prod(getattr(v, "shape", ()) or ()))
+
+
 class _Io:
-    """Inputs set and values read by scalar name, through whole FMI 3 array variables."""
+    """Inputs set and values read by scalar name, through whole FMI 3 array variables, one
+    get/set call per variable type (Float64/Real, Int32/Integer, Boolean)."""
 
     def __init__(self, fmu, md, names: list[str]):
-        self.fmu, self.v3 = fmu, md.fmiVersion == "3.0"
+        self.fmu, self.v3, self.names = fmu, md.fmiVersion == "3.0", names
         scal = {n: (v, i) for n, v, i in _scalars(md)}
-        self.vars = list(dict.fromkeys(scal[n][0] for n in names))
-        self.vrs = [v.valueReference for v in self.vars]
-        flat = [(v.name, i) for v in self.vars for i in range(int(np.prod(getattr(v, "shape", ()) or ())))]
-        self.pos = [flat.index((scal[n][0].name, scal[n][1])) for n in names]
-        self.n = len(flat)
+        by_type: dict[str, list] = {}
+        for v in dict.fromkeys(scal[n][0] for n in names):
+            by_type.setdefault(v.type, []).append(v)
+        self.groups, self.where = [], {}
+        for g, (vtype, vs) in enumerate(by_type.items()):
+            flat = [(v.name, i) for v in vs for i in range(_count(v))]
+            self.groups.append((vtype, [v.valueReference for v in vs], len(flat)))
+            for n in names:
+                v, i = scal[n]
+                if v.type == vtype:
+                    self.where[n] = (g, flat.index((v.name, i)))
+
+    def _fn(self, op: str, vtype: str):
+        return getattr(self.fmu, op + _ACCESSOR[vtype])
 
     def get(self) -> np.ndarray:
-        vals = self.fmu.getFloat64(self.vrs, self.n) if self.v3 else self.fmu.getReal(self.vrs)
-        return np.asarray(vals)[self.pos]
+        vals = [np.asarray(self._fn("get", t)(vrs, n) if self.v3 else self._fn("get", t)(vrs), float)
+                for t, vrs, n in self.groups]
+        return np.array([vals[g][p] for g, p in (self.where[n] for n in self.names)])
 
     def set(self, values) -> None:
-        buf = np.zeros(self.n)
-        buf[self.pos] = values
-        (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)(self.vrs, list(buf))
+        bufs = [np.zeros(n) for _, _, n in self.groups]
+        for name, x in zip(self.names, values):
+            g, p = self.where[name]
+            bufs[g][p] = x
+        for (t, vrs, _), buf in zip(self.groups, bufs):
+            typed = ([bool(x) for x in buf] if t == "Boolean" else
+                     [int(x) for x in buf] if t in ("Int32", "Integer") else list(buf))
+            self._fn("set", t)(vrs, typed)
 
 
 def _simulate(path, fmi_type: str, stop: float = STOP) -> dict[str, np.ndarray]:
@@ -107,7 +131,8 @@ def _simulate(path, fmi_type: str, stop: float = STOP) -> dict[str, np.ndarray]:
     for k in range(round(stop / STEP) + 1):
         t = k * STEP
         if ins:
-            i_in.set([_signal(j, s0, t) for j, s0 in enumerate(starts)])
+            i_in.set([_signal(j, s0, t) if v.type in ("Real", "Float64") else float(t >= stop / 2)
+                      for j, ((_, v, _), s0) in enumerate(zip(ins, starts))])  # a flag: off, then on
         out.append(i_rec.get())
         if me:
             (fmu.getContinuousStateDerivatives if v3 else fmu.getDerivatives)(dx, nx)
@@ -159,7 +184,9 @@ def test_fmpy_validates_the_fmi3_fmu_and_its_variables_equal_the_fmi2_ones(fmu3,
     rows2 = {n: (*(getattr(v, f) for f in fields), v.start) for n, v, _ in s2}
     assert rows3 == rows2 and len(rows3) == len(s3)  # (interleaved families, e.g. m, com, I,
     # are listed at their first element: the order of the scalars may differ)
-    assert all(v.type == "Float64" for v in md3.modelVariables)
+    # types: Real -> Float64, Integer -> Int32, Boolean -> Boolean (the on/off flags)
+    type3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+    assert {n: v.type for n, v, _ in s3} == {n: type3[v.type] for n, v, _ in s2}
     vr2 = {v.name: v.valueReference for v in md2.modelVariables}
     for n, v, i in s3:
         if i == 0:  # an FMI 3 variable's value reference is its first element's FMI 2 one

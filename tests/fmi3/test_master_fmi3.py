@@ -187,7 +187,7 @@ def test_terminate_simulation_from_fmi3_do_step_stops_the_run_with_a_clear_error
 @pytest.mark.parametrize("name", ["thesis-swingup", "thesis-open-loop", "thesis-experiment-gains",
                                   "thesis-experiment-friction", "thesis-calibration-offsets"])
 def test_shipped_scenarios_on_fmi3_equal_fmi2_full_length(fmu2, fmu3, name):
-    from fmu_build.build import FMU_NAMES
+    from fmu_catalog.build import FMU_NAMES
 
     for n in FMU_NAMES:
         fmu2(n)
