@@ -24,7 +24,7 @@
  *                             size_t nValues)   (likewise Set/Int32; fmi3Int32 is int32_t)
  *   fmi3Status fmi3DoStep(fmi3Instance, fmi3Float64, fmi3Float64, fmi3Boolean,
  *                         fmi3Boolean*, fmi3Boolean*, fmi3Boolean*, fmi3Float64*)
- * (fmi3Boolean is bool: Boolean buffers are not taken by the kernel, the Python loop runs them).
+ * (fmi3Boolean is bool: Boolean buffers are bytes, 0 or 1 on the way in, 0.0 or 1.0 on the bus).
  */
 #include <stdbool.h>
 #if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
@@ -40,7 +40,7 @@
 #define COSIM_EXPORT
 #endif
 
-#define COSIM_KERNEL_VERSION 3
+#define COSIM_KERNEL_VERSION 4
 
 typedef void (*any_fn)(void);
 typedef int (*xfer_fn)(void*, const unsigned int*, size_t, void*);
@@ -56,7 +56,9 @@ enum {
     OP_SET_GATHER = 1,    /* buf[i] = bus[idx[i]] (double), then fn */
     OP_GET_SCATTER = 2,   /* fn, then bus[idx[i]] = buf[i] (double) */
     OP_SET_GATHER_I = 3,  /* buf[i] = (int)bus[idx[i]], then fn */
-    OP_GET_SCATTER_I = 4  /* fn, then bus[idx[i]] = (double)buf[i] (int) */
+    OP_GET_SCATTER_I = 4, /* fn, then bus[idx[i]] = (double)buf[i] (int) */
+    OP_SET_GATHER_B = 5,  /* buf[i] = bus[idx[i]] != 0 (bool, FMI 3 Booleans), then fn */
+    OP_GET_SCATTER_B = 6  /* fn, then bus[idx[i]] = buf[i] ? 1.0 : 0.0 (bool) */
 };
 
 typedef struct {
@@ -134,6 +136,12 @@ static int run_ops(const cosim_op* ops, int64_t n_ops, double* bus, int64_t* err
             for (j = 0; j < nb; j++) b[j] = (int)bus[o->idx[j]];
             break;
         }
+        case OP_SET_GATHER_B: {
+            bool* b = (bool*)o->buf;
+            const int64_t nb = (o->code & OP_FMI3) ? o->spare : o->n;
+            for (j = 0; j < nb; j++) b[j] = bus[o->idx[j]] != 0.0;
+            break;
+        }
         default: break;
         }
         /* the buffer holds n values (FMI 2) or nValues = spare (FMI 3 arrays) */
@@ -152,6 +160,9 @@ static int run_ops(const cosim_op* ops, int64_t n_ops, double* bus, int64_t* err
         } else if (code == OP_GET_SCATTER_I) {
             const int* b = (const int*)o->buf;
             for (j = 0; j < nb; j++) bus[o->idx[j]] = (double)b[j];
+        } else if (code == OP_GET_SCATTER_B) {
+            const bool* b = (const bool*)o->buf;
+            for (j = 0; j < nb; j++) bus[o->idx[j]] = b[j] ? 1.0 : 0.0;
         }
         if (ns) {
             ns[2 * i] += now_ns() - tic;

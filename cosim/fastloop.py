@@ -31,13 +31,14 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).with_name("fastloop.c")
-VERSION = 3  # COSIM_KERNEL_VERSION in fastloop.c
+VERSION = 4  # COSIM_KERNEL_VERSION in fastloop.c
 FLAGS = ["-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fno-fast-math"]
 LISTS = ("exchange", "jacobi exchange", "recorded after the exchange", "doStep")
 
 log = logging.getLogger("cosim.fastloop")
 
-OP_DIRECT, OP_SET_GATHER, OP_GET_SCATTER, OP_SET_GATHER_I, OP_GET_SCATTER_I = range(5)
+(OP_DIRECT, OP_SET_GATHER, OP_GET_SCATTER, OP_SET_GATHER_I, OP_GET_SCATTER_I, OP_SET_GATHER_B,
+ OP_GET_SCATTER_B) = range(7)
 OP_FMI3 = 8  # flag: an FMI 3.0 call (nValues in Op.spare; doStep with its out-arguments)
 TERMINATE = 6  # COSIM_TERMINATE: fmi3DoStep asked to terminate the simulation
 
@@ -180,17 +181,19 @@ def _ops(calls) -> ctypes.Array:
     for o, call in zip(arr, calls):
         code, fn, comp, vr, n, ptr, idx, buf, _inst, _label, *rest = call
         n_values = rest[0] if rest else None
-        if code == 2 and buf.dtype != np.float64:
+        if code in (1, 2, 3) and buf.dtype == np.uint8:  # FMI 3 Booleans (C bool)
+            if n_values is None:
+                raise ValueError("byte buffers are FMI 3 Booleans only")
+            code = OP_GET_SCATTER_B if code == 2 else OP_SET_GATHER_B
+        elif code == 2 and buf.dtype != np.float64:
             code = OP_GET_SCATTER_I
         elif code == 1 and buf.dtype != np.float64:
             code = OP_SET_GATHER_I
         if idx is not None:
             if idx.dtype != np.intp or not idx.flags.c_contiguous:
                 raise ValueError("gather/scatter indices must be contiguous intp")
-            if buf.dtype not in (np.float64, np.int32) or not buf.flags.c_contiguous:
-                raise ValueError("buffers must be contiguous float64 or int32")
-        if n_values is not None and buf.dtype not in (np.float64, np.int32):
-            raise ValueError("FMI 3 Boolean buffers run in the Python loop")
+            if buf.dtype not in (np.float64, np.int32, np.uint8) or not buf.flags.c_contiguous:
+                raise ValueError("buffers must be contiguous float64, int32 or uint8")
         if n_values is not None:
             code |= OP_FMI3
             o.spare = n_values

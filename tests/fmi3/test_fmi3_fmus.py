@@ -410,21 +410,24 @@ def test_directional_derivatives_equal_the_fmi2_ones_and_finite_differences(fmu3
 def test_fmu_state_serialization_round_trip_reproduces_the_continuation(fmu3, name):
     path = fmu3(name)
     md = read_model_description(str(path))
-    ins = [v for v in md.modelVariables if v.causality == "input"]
-    outs = [v for v in md.modelVariables if v.causality == "output"]
-    in_vr, out_vr = [v.valueReference for v in ins], [v.valueReference for v in outs]
-    n_out = sum(map(_size, outs))
-    start = [float(x) for v in ins for x in (v.start.split() if v.start else ["0"] * _size(v))]
+    scal = [(n, v, i) for n, v, i in _scalars(md) if v.causality in ("input", "output")]
+    ins = [(v, i) for _, v, i in scal if v.causality == "input"]
+    real = np.array([v.type == "Float64" for v, _ in ins])
+    # Float64 inputs around their starts; the on/off inputs (enable) on
+    start = np.array([float(v.start.split()[i]) if v.type == "Float64" and v.start else 1.0
+                      for v, i in ins])
     fmu = _slave3(path)
+    i_in = _Io(fmu, md, [n for n, v, _ in scal if v.causality == "input"])
+    i_out = _Io(fmu, md, [n for n, v, _ in scal if v.causality == "output"])
     rng = np.random.default_rng(0)
-    sig = [list(np.array(start) + rng.uniform(-0.1, 0.1, len(start))) for _ in range(60)]
+    sig = [start + real * rng.uniform(-0.1, 0.1, len(start)) for _ in range(60)]
 
     def run(k0, k1):
         out = []
         for k in range(k0, k1):
-            fmu.setFloat64(in_vr, sig[k])
+            i_in.set(sig[k])
             fmu.doStep(k * STEP, STEP)
-            out.append(fmu.getFloat64(out_vr, n_out))
+            out.append(i_out.get())
         return np.array(out)
 
     run(0, 30)

@@ -1,14 +1,11 @@
-"""Boolean and Integer variables in FMI 3 (Boolean / Int32), ahead of the component contract
-that declares them: a Supervisor whose on/off signals are declared Boolean and whose phase is
-an Integer (in its FMI 2 variable table, as the contract will write it) is rendered to FMI 3
-(schema-valid), compiled from its shipped sources with the generated fmi3_variables.h, and run
-through fmi3Set/GetBoolean and fmi3GetInt32: the same numbers as the FMI 2 FMU with Reals."""
+"""Boolean and Integer variables in FMI 3 (Boolean / Int32): the Supervisor declares its on/off
+signals Boolean and its phase an Integer (the component contract); its FMI 3 FMU renders them
+as Boolean and Int32 (schema-valid) and serves them through fmi3Set/GetBoolean and fmi3GetInt32
+with the same numbers as the FMI 2 FMU's fmi2Set/GetBoolean and fmi2GetInteger."""
 
 from __future__ import annotations
 
-import re
 import shutil
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -17,38 +14,11 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from fmu_build.model_description3 import fmi3_model_description, fmi3_variables_c
-
-# the FMI 2 table with types: (name, new type element)
-TYPED = {"finished": "<Boolean start=\"false\"/>", "enable": "<Boolean/>", "phase": "<Integer/>"}
-
-
-def _typed_fmi2_xml(xml: str, token: str) -> str:
-    for name, element in TYPED.items():
-        pat = re.compile(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*?)variability="continuous"')
-        xml = pat.sub(r'\1variability="discrete"', xml)  # FMI 3: Booleans are discrete
-        xml = re.sub(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*)<Real[^>]*/>',
-                     lambda m: m.group(1) + element, xml)
-    return re.sub(r'guid="[^"]*"', f'guid="{token}"', xml)
-
 
 @pytest.fixture(scope="module")
-def typed_fmu(fmu2, fmu3, tmp_path_factory):
-    """The FMI 3 Supervisor rebuilt with Boolean/Integer declarations (an unzipped folder)."""
-    from fmu_build.compile import compile_shared_library, find_compiler
-
-    p2, p3 = fmu2("Supervisor"), fmu3("Supervisor")
-    d = Path(extract(str(p3), unzipdir=str(tmp_path_factory.mktemp("typed"))))
-    token = read_model_description(str(p3)).guid
-    xml2 = _typed_fmi2_xml(zipfile.ZipFile(p2).read("modelDescription.xml").decode(), token)
-    (d / "modelDescription.xml").write_text(fmi3_model_description(xml2))
-    (d / "sources" / "fmi3_variables.h").write_text(fmi3_variables_c(xml2))
-    build = (d / "sources" / "buildDescription.xml").read_text()
-    c_files = re.findall(r'SourceFile name="([^"]+)"', build)
-    so = next((d / "binaries").glob("*/Supervisor.so"))
-    so.unlink()
-    compile_shared_library(find_compiler(), d / "sources", c_files, so, "-O1")
-    return d
+def typed_fmu(fmu3, tmp_path_factory):
+    """The shipped FMI 3 Supervisor, unzipped."""
+    return Path(extract(str(fmu3("Supervisor")), unzipdir=str(tmp_path_factory.mktemp("typed"))))
 
 
 def test_boolean_and_integer_render_as_fmi3_boolean_and_int32(typed_fmu):
@@ -76,6 +46,8 @@ def test_boolean_and_int32_getters_and_setters_give_the_fmi2_numbers(typed_fmu, 
     d2 = extract(str(p2))
     md2 = read_model_description(d2)
     v2 = {v.name: v.valueReference for v in md2.modelVariables}
+    types2 = {v.name: v.type for v in md2.modelVariables}
+    assert (types2["finished"], types2["enable"], types2["phase"]) == ("Boolean", "Boolean", "Integer")
     f2 = FMU2Slave(guid=md2.guid, unzipDirectory=d2, modelIdentifier="Supervisor", instanceName="r")
     f3.instantiate()
     f3.enterInitializationMode(startTime=0.0)
@@ -97,8 +69,8 @@ def test_boolean_and_int32_getters_and_setters_give_the_fmi2_numbers(typed_fmu, 
             f3.setFloat64([v3["q_meas"], v3["tau_su"], v3["tau_cart"]], q + su + cart)
             f3.setBoolean([v3["finished"]], [done])
             f2.setReal([v2[f"q_meas[{i}]"] for i in range(1, 10)] + [v2[f"tau_su[{i}]"] for i in range(1, 8)]
-                       + [v2[f"tau_cart[{i}]"] for i in range(1, 8)] + [v2["finished"]],
-                       q + su + cart + [1.0 if done else 0.0])
+                       + [v2[f"tau_cart[{i}]"] for i in range(1, 8)], q + su + cart)
+            f2.setBoolean([v2["finished"]], [done])
             assert f3.getBoolean([v3["finished"]]) == [done]
             f3.doStep(t, 1e-3)
             f2.doStep(t, 1e-3)
@@ -106,8 +78,8 @@ def test_boolean_and_int32_getters_and_setters_give_the_fmi2_numbers(typed_fmu, 
             tau2 = f2.getReal([v2[f"tau[{i}]"] for i in range(1, 8)])
             assert tau3 == tau2
             (enable,), (phase,) = f3.getBoolean([v3["enable"]]), f3.getInt32([v3["phase"]])
-            enable2, phase2 = f2.getReal([v2["enable"], v2["phase"]])
-            assert enable == (enable2 != 0.0) and phase == int(phase2) and phase2 == int(phase2)
+            (enable2,), (phase2,) = f2.getBoolean([v2["enable"]]), f2.getInteger([v2["phase"]])
+            assert enable == enable2 and phase == phase2
             phases.add(phase)
             enables.add(enable)
         # the Booleans and the Integer took every value: switch, fade, cascade
