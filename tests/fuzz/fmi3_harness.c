@@ -105,13 +105,13 @@ static unsigned any_vr(void) {
     }
 }
 
-/* mostly an input, a parameter or the step size: the settable ones */
+/* mostly a Float64 input, parameter or step size: the ones fmi3SetFloat64 may set */
 static unsigned settable_vr(void) {
     int k, i;
     for (k = 0; k < 20; k++) {
         const rt_fmi3_variable* v = &rt_fmi3_variables[rnd(RT_FMI3_N_VARIABLES)];
         rt_var_kind kind = rt_classify(&rt_model_info, rt_fmi3_elements[v->offset], &i);
-        if (kind == V_U || kind == V_P || kind == V_STEP) return v->vr;
+        if ((kind == V_U || kind == V_P || kind == V_STEP) && v->type == 0) return v->vr;
     }
     return any_vr();
 }
