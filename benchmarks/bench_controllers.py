@@ -47,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 from fmpy import extract, read_model_description  # noqa: E402
 
 from fmu_catalog.build import build_all  # noqa: E402
-from fmu_build.model.parameters import load_parameter_set  # noqa: E402
+from sip_physics.parameters import load_parameter_set  # noqa: E402
 
 CONTROLLERS = ("Sensors", "CascadeStabilizer", "Supervisor", "Disturbance", "SwingUpLQR", "SwingUpLQRExperiment")
 WORK = ROOT / "build" / "bench"

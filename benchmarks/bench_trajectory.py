@@ -65,8 +65,8 @@ def reference(name: str) -> dict:
     import casadi as ca
     import numpy as np
 
-    from fmu_build.model import system
-    from fmu_build.model.parameters import load_parameter_set
+    from sip_physics import system
+    from sip_physics.parameters import load_parameter_set
     from pyfmu_controllers import ik_guess, ocp_common, ocp_full
     from pyfmu_controllers.ocp_cartesian import solve_cartesian
 

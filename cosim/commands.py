@@ -206,7 +206,7 @@ def print_params(path: str | None = None) -> int:
     import re
     import tomllib
 
-    from fmu_build.model.parameters import DATA_DIR, load_parameter_set
+    from sip_physics.parameters import DATA_DIR, load_parameter_set
 
     file = Path(path) if path else DATA_DIR / "default.toml"
     ps = load_parameter_set(file)

@@ -3,7 +3,7 @@
 A check is declared once and has two uses: the FMU evaluates it at the end of initialization
 (fmi2ExitInitializationMode; a failed check gives fmi2Error and logs its message with the
 offending value), and Python evaluates the same expressions on floats (a parameter set loaded
-from TOML, :func:`fmu_build.model.parameters.check_params`). Every kind reduces to a list of
+from TOML, :func:`sip_physics.parameters.check_params`). Every kind reduces to a list of
 *conditions* ``(expr, message)`` that hold when ``expr > 0``, the form the runtime evaluates;
 the reduction is exact (no tolerances such as ``p + 1e-300``):
 
@@ -15,7 +15,7 @@ the reduction is exact (no tolerances such as ``p + 1e-300``):
 - :class:`PositiveDefinite`: a symmetric matrix (an inertia tensor), by Sylvester's criterion:
   every leading principal minor positive, each with its own message.
 
-This module is a leaf (CasADi only): the physics (:mod:`fmu_build.model`) and the component
+This module is a leaf (CasADi only): the physics (:mod:`sip_physics`) and the component
 contract (:mod:`fmu_build.contract`) both use it.
 """
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
-from fmu_build.model.parameters import parameter_layout, symbolic, validity_conditions
+from sip_physics.parameters import parameter_layout, symbolic, validity_conditions
 
 from .units import derivative_unit
 from .checks import (POSITIVE, Check, PositiveDefinite, Range, bounded, conditions, nonnegative,

@@ -3,7 +3,7 @@ definitions live. It sits above the contract and builder (:mod:`fmu_build`), the
 definitions (:mod:`sip_plants`) and the controller laws (:mod:`pyfmu_controllers`), so that
 every import points one way (tests/test_import_layers.py):
 
-    fmu_build.checks, fmu_build.model (physics)  <-  fmu_build (contract, builder)
+    fmu_build.checks, sip_physics (physics)  <-  fmu_build (contract, builder)
         <-  sip_plants, pyfmu_controllers (definitions)  <-  fmu_catalog  <-  cosim (CLI on top)
 
 Importing this package imports no definition and no CasADi: ``cosim build``'s up-to-date
@@ -16,7 +16,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent  # the folder holding the project's packages
 # the project's Python packages (the import closure hashed by the build stays inside them)
-PACKAGES = ("fmu_build", "sip_plants", "pyfmu_controllers", "fmu_catalog")
+PACKAGES = ("sip_physics", "fmu_build", "sip_plants", "pyfmu_controllers", "fmu_catalog")
 
 PLANT_NAMES = ("SphericalPendulumRobot", "SphericalPendulumRobotElastic", "SphericalPendulumRobotQuasiStatic",
                "SphericalPendulumCartesian")

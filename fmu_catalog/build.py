@@ -132,7 +132,7 @@ def source_files(name: str) -> list[Path]:
 
 
 def _data_files(name: str, fmi_version: int = 2) -> list[Path]:
-    files = sorted((ROOT / "fmu_build" / "model" / "data").glob("*.toml"))
+    files = sorted((ROOT / "sip_physics" / "data").glob("*.toml"))
     other = "fmi3" if fmi_version == 2 else "fmi2"  # the other version's API layer is no input
     files += sorted(p for p in (ROOT / "fmu_build" / "runtime").iterdir()
                     if p.suffix in (".c", ".h") and not p.name.startswith(other))
@@ -265,7 +265,7 @@ def _definitions(names: list[str], out: Path, progress) -> tuple[dict, str]:
         makers.update({n: f for n, f in plant_definitions().items() if n in plants})
     controllers = [n for n in names if n not in PLANT_NAMES]
     if controllers:
-        from fmu_build.model.parameters import load_parameter_set
+        from sip_physics.parameters import load_parameter_set
         from .controllers import controller_definitions
 
         pset = load_parameter_set()

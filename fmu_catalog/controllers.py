@@ -16,7 +16,7 @@ from dataclasses import replace
 import casadi as ca
 
 from fmu_build.contract import Component, Table, Var
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics.parameters import ParameterSet, load_parameter_set
 from pyfmu_controllers import weights as W
 from pyfmu_controllers.cascade_law import cascade_law
 from pyfmu_controllers.disturbance import disturbance_law

@@ -16,8 +16,8 @@ import casadi as ca
 import control
 import numpy as np
 
-from fmu_build.model import pendulum, system
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics import pendulum, system
+from sip_physics.parameters import ParameterSet, load_parameter_set
 
 from . import weights as W
 from .tvlqr import zoh

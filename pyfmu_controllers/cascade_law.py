@@ -34,10 +34,10 @@ import casadi as ca
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fmu_build.model import dynamics as dyn
-from fmu_build.model import kinematics as kin
-from fmu_build.model import system
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics import dynamics as dyn
+from sip_physics import kinematics as kin
+from sip_physics import system
+from sip_physics.parameters import ParameterSet, load_parameter_set
 
 from . import cascade_design
 from . import weights as W

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import kinematics, system
-from fmu_build.model.parameters import ParameterSet
+from sip_physics import kinematics, system
+from sip_physics.parameters import ParameterSet
 
 from .ocp_cartesian import CartesianSolution, pendulum_rhs
 

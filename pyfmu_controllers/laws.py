@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from fmu_build.contract import SAMPLED, Component, Signals, select_parameters
-from fmu_build.model.parameters import ParameterSet, validity_conditions
+from sip_physics.parameters import ParameterSet, validity_conditions
 
 __all__ = ["ANGLE", "NumericModel", "RATE", "sampled_law", "unpack"]
 
@@ -71,8 +71,8 @@ class NumericModel:
     def __init__(self, pset: ParameterSet):
         from dataclasses import replace
 
-        from fmu_build.model import kinematics as kin
-        from fmu_build.model import system
+        from sip_physics import kinematics as kin
+        from sip_physics import system
 
         P = pset.params
         q = ca.SX.sym("q", 9)

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import pendulum
-from fmu_build.model import system
-from fmu_build.model.parameters import ParameterSet
+from sip_physics import pendulum
+from sip_physics import system
+from sip_physics.parameters import ParameterSet
 
 from .ocp_common import T1, StageStats, ipopt_options, solve_ipopt, time_grid, trapezoid_weights
 

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import system
-from fmu_build.model.parameters import ParameterSet
+from sip_physics import system
+from sip_physics.parameters import ParameterSet
 
 from .ik_guess import JointTrajectory
 from .ocp_common import T1, StageStats, interpolate_columns, ipopt_options, solve_ipopt, time_grid, trapezoid_weights

@@ -20,8 +20,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import kinematics as kin
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics import kinematics as kin
+from sip_physics.parameters import ParameterSet, load_parameter_set
 
 from . import weights as W
 from fmu_build.checks import nonnegative, positive

@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics.parameters import ParameterSet, load_parameter_set
 
 from . import ik_guess, ocp_full
 from .ocp_cartesian import N_DEFAULT as N_CARTESIAN, solve_cartesian

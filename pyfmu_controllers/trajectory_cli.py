@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from fmu_build.model.parameters import load_parameter_set
+from sip_physics.parameters import load_parameter_set
 
 from .ocp_common import SolverFailure, progress_to
 from .ocp_cartesian import N_DEFAULT as N_CARTESIAN_DEFAULT, solve_cartesian

@@ -3,7 +3,7 @@
 Pipeline for a trajectory ``(t, x_d [N, 18], u_d [N, 7])`` at Ts = 1 ms:
 
 1. linearize the rigid 9-DOF model (2.43) at every node, ``A_k = df/dx``, ``B_k = df/du`` (4.6),
-   with :func:`fmu_build.model.system.linearization` mapped over all nodes at once;
+   with :func:`sip_physics.system.linearization` mapped over all nodes at once;
 2. discretize by zero-order hold (4.7): ``Phi_k = e^{A_k Ts}``, ``Gamma_k = int_0^Ts e^{A_k s} ds B_k``,
    as the top blocks of the matrix exponential of ``[[A_k, B_k], [0, 0]] Ts`` (batched expm);
 3. terminal gain and cost from the stationary solution (4.4) at the last node
@@ -23,9 +23,9 @@ import control
 import numpy as np
 import scipy.linalg
 
-from fmu_build.model import dynamics as dyn
-from fmu_build.model import system
-from fmu_build.model.parameters import ParameterSet, load_parameter_set
+from sip_physics import dynamics as dyn
+from sip_physics import system
+from sip_physics.parameters import ParameterSet, load_parameter_set
 
 from .weights import TS, TVLQR_SIMULATION, LQRWeights
 

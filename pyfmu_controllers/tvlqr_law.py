@@ -19,8 +19,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import system
-from fmu_build.model.parameters import ParameterSet, Params, load_parameter_set
+from sip_physics import system
+from sip_physics.parameters import ParameterSet, Params, load_parameter_set
 
 from fmu_build.checks import nonnegative
 from fmu_build.contract import Component, Signals, Table

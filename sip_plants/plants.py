@@ -19,9 +19,9 @@ import casadi as ca
 import numpy as np
 
 from fmu_build.contract import CONTINUOUS, Component, Signals, Var, select_parameters, vector_vars
-from fmu_build.model import dynamics_derivatives, pendulum, singular_perturbation, system
-from fmu_build.model import kinematics as kin
-from fmu_build.model.parameters import ParameterSet, load_parameter_set, validity_conditions
+from sip_physics import dynamics_derivatives, pendulum, singular_perturbation, system
+from sip_physics import kinematics as kin
+from sip_physics.parameters import ParameterSet, load_parameter_set, validity_conditions
 
 RAD, RAD_S, NM = "rad", "rad/s", "N.m"
 # Default RK4 steps of Co-Simulation. Rigid: one RK4 step per 1 ms communication step; the
@@ -172,7 +172,7 @@ def _no_stiffness(name: str) -> bool:
 
 def quasi_static_plant(pset: ParameterSet | None = None) -> Component:
     """The quasi-static model (4.28) of the elastic plant (derivation in
-    :mod:`fmu_build.model.singular_perturbation`): ``tau`` is the desired joint torque tau_d of
+    :mod:`sip_physics.singular_perturbation`): ``tau`` is the desired joint torque tau_d of
     the joint torque controller (4.27) (the motor torque when ``K_tau = 0``), the links feel
     the rotor inertia B~ = B / (1 + K_tau); parameters as the elastic plant without K and D_tau.
     """

@@ -1,11 +1,11 @@
 import pytest
 
-from fmu_build.model.parameters import load_parameter_set
+from sip_physics.parameters import load_parameter_set
 
 
 @pytest.fixture(scope="session")
 def pset():
-    """The default parameter set (fmu_build/model/data/default.toml)."""
+    """The default parameter set (sip_physics/data/default.toml)."""
     return load_parameter_set()
 
 

@@ -1,7 +1,7 @@
 """Imports point one way (DESIGN.md, issue 12): every project module imports only modules of
 its own layer or of a lower one, at module level and inside functions alike.
 
-    0  physics and leaf helpers: fmu_build.model, fmu_build.checks, .errors, .files, .units
+    0  physics and leaf helpers: sip_physics, fmu_build.checks, .errors, .files, .units
     1  the component contract and the builder: the rest of fmu_build
     2  component definitions: sip_plants, pyfmu_controllers (neither imports the other)
     3  the catalog of the project's FMUs: fmu_catalog
@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("fmu_build", "sip_plants", "pyfmu_controllers", "fmu_catalog", "cosim")
-LEAVES = ("fmu_build.model", "fmu_build.checks", "fmu_build.errors", "fmu_build.files", "fmu_build.units")
+PACKAGES = ("sip_physics", "fmu_build", "sip_plants", "pyfmu_controllers", "fmu_catalog", "cosim")
+LEAVES = ("sip_physics", "fmu_build.checks", "fmu_build.errors", "fmu_build.files", "fmu_build.units")
 # the co-simulation proper: runs FMUs through their FMI interface only
 SIMULATION = ("cosim.master", "cosim.resolve", "cosim.fastloop", "cosim.scenario", "cosim.coupling",
               "cosim.graph", "cosim.results", "cosim.metrics")
@@ -78,7 +78,7 @@ def imports_of(module: str, path: Path) -> list[tuple[int, str]]:
 
 
 def test_the_scan_sees_the_project():
-    assert {"fmu_build.contract", "fmu_build.model.parameters", "sip_plants.plants",
+    assert {"fmu_build.contract", "sip_physics.parameters", "sip_plants.plants",
             "pyfmu_controllers.cascade_law", "fmu_catalog.build", "cosim.cli"} <= set(MODULES)
     # the scanner finds imports inside functions, absolute and relative
     found = {n for _, n in imports_of("fmu_catalog", MODULES["fmu_catalog"])}
@@ -102,7 +102,7 @@ def test_plants_and_controllers_do_not_import_each_other(module):
 @pytest.mark.parametrize("module", [m for m in SIMULATION if m in MODULES])
 def test_the_master_imports_no_model(module):
     bad = [n for _, n in imports_of(module, MODULES[module])
-           if layer(n) == 2 or n.startswith("fmu_build.model") or n.startswith("fmu_catalog")]
+           if layer(n) == 2 or n.startswith("sip_physics") or n.startswith("fmu_catalog")]
     assert not bad, f"{module} imports models or definitions: {bad}"
 
 

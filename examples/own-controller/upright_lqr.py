@@ -23,8 +23,8 @@ import numpy as np
 
 from fmu_build.contract import BOOLEAN, SAMPLED, Component, Var
 from fmu_build.fmu import build_fmu
-from fmu_build.model import system
-from fmu_build.model.parameters import load_parameter_set
+from sip_physics import system
+from sip_physics.parameters import load_parameter_set
 from pyfmu_controllers.tvlqr import stationary_lqr, zoh
 from pyfmu_controllers.weights import TS, TVLQR_SIMULATION
 

@@ -143,7 +143,7 @@ def test_readme_installs_editable_and_ci_runs_exactly_its_commands():
 def test_the_installed_package_reads_the_checkout(tmp_path):
     """From another folder, the installed `cosim` finds its scenarios, parameters, runtime and
     trajectory inside this checkout: an edit there takes effect without reinstalling."""
-    code = ("import json, cosim.scenario as s, fmu_build.model.parameters as p, "
+    code = ("import json, cosim.scenario as s, sip_physics.parameters as p, "
             "fmu_catalog.build as b, pyfmu_controllers.trajectory as t;"
             "print(json.dumps([str(s.load_scenario('thesis-swingup').source), str(p.DATA_DIR), "
             "str(b.ROOT / 'fmu_build' / 'runtime'), str(t.DEFAULT_PATH)]))")

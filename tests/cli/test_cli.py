@@ -27,7 +27,7 @@ def test_params_prints_provenance():
 
 def test_params_prints_values_units_and_the_comment_a_source_refers_to():
     """Values with units, and for "assumed (see comment)" the comment itself (issue 10.4)."""
-    from fmu_build.model.parameters import load_parameter_set
+    from sip_physics.parameters import load_parameter_set
 
     out = subprocess.run([_script(), "params"], capture_output=True, text=True, check=True).stdout
     lines = out.splitlines()

@@ -6,7 +6,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from fmu_build.model.parameters import load_parameter_set
+from sip_physics.parameters import load_parameter_set
 from pyfmu_controllers import cascade_law, disturbance, laws, sensors, supervisor, tvlqr, tvlqr_law
 
 

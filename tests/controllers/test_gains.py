@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from fmu_build.model import system
+from sip_physics import system
 from pyfmu_controllers import cascade_design as cd
 from pyfmu_controllers import tvlqr
 from pyfmu_controllers import weights as W

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build.model import system
+from sip_physics import system
 from pyfmu_controllers import cascade_law, disturbance, laws, sensors, supervisor, tvlqr, tvlqr_law
 from pyfmu_controllers import weights as W
 

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build.model import system
+from sip_physics import system
 from pyfmu_controllers.ocp_full import reference_torque
 from pyfmu_controllers.trajectory import load_trajectory
 

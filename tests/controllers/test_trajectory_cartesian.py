@@ -16,7 +16,7 @@ def test_start_position_is_the_robot_tool_at_3_22(pset):
     # and 6 are vertical, the flange lies in the base plane z0 = 0 with the orientation (2.3)
     # of the pendulum model, so that step 2 can convert the Cartesian solution directly
     import casadi as ca
-    from fmu_build.model import system
+    from sip_physics import system
     assert start_tool_position(pset) == pytest.approx([0.76216, 0.005, 0.0], abs=1e-5)
     R = np.array(ca.DM(system.tool_pose(pset.q0[:7].tolist(), pset.params)[:3, :3]))
     assert np.abs(R - [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]).max() < 1e-12
@@ -49,7 +49,7 @@ def test_trajectory_as_described_in_3_1_4(cart):
 def test_collocation_residual_recomputed(cart, pset):
     # trapezoidal defects (3.11) from the model's f_p, independently of the NLP
     import casadi as ca
-    from fmu_build.model import pendulum
+    from sip_physics import pendulum
     x, u = ca.SX.sym("x", 10), ca.SX.sym("u", 3)
     f = ca.Function("f", [x, u], [pendulum.state_derivative(x, u, ca.SX.zeros(2), pset.params)])
     F = np.array(f.map(cart.t.size)(cart.x, cart.u))

@@ -31,7 +31,7 @@ def test_step2_guess_has_the_thesis_reserve(pset, guess):
 def test_step2_guess_follows_the_cartesian_path(pset, guess):
     # the IK guess reproduces the tool velocity of step 1 through the Jacobian (3.15)
     import casadi as ca
-    from fmu_build.model import kinematics
+    from sip_physics import kinematics
     cart = solve_cartesian(pset)
     q = ca.SX.sym("q", 7)
     J = ca.Function("J", [q], [kinematics.tool_jacobian(q, pset.params.d)])

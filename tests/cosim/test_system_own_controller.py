@@ -81,8 +81,8 @@ def test_the_example_fmu_passes_the_compliance_checks(example):
 
 
 def _linear_model(pset=None):
-    from fmu_build.model import system
-    from fmu_build.model.parameters import load_parameter_set
+    from sip_physics import system
+    from sip_physics.parameters import load_parameter_set
     from pyfmu_controllers.tvlqr import zoh
 
     pset = pset or load_parameter_set()

@@ -49,7 +49,7 @@ def test_non_strict_check_holds_exactly_at_zero():
 
 
 def test_default_parameter_set_passes_every_physical_check(pset):
-    from fmu_build.model.parameters import validity_conditions
+    from sip_physics.parameters import validity_conditions
 
     values = [float(e) for e, _ in conditions(validity_conditions(pset.params))]
     assert len(values) == 102 and min(values) > 0

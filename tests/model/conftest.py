@@ -2,7 +2,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build.model import system
+from sip_physics import system
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-DATA = Path(__file__).resolve().parents[2] / "fmu_build" / "model" / "data"
+DATA = Path(__file__).resolve().parents[2] / "sip_physics" / "data"
 
 
 def _inertia(v):

@@ -1,4 +1,4 @@
-"""The analytic derivatives of the forward dynamics (fmu_build/model/dynamics_derivatives.py,
+"""The analytic derivatives of the forward dynamics (sip_physics/dynamics_derivatives.py,
 issue 12): against Pinocchio's computeABADerivatives on its independent model of the chain, and
 the closed-form RNEA derivatives against CasADi's automatic differentiation of the RNEA."""
 
@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fmu_build.model import dynamics as dyn
-from fmu_build.model import dynamics_derivatives as dd
-from fmu_build.model import system
+from sip_physics import dynamics as dyn
+from sip_physics import dynamics_derivatives as dd
+from sip_physics import system
 
 from .conftest import random_states
 from .pinocchio_reference import build

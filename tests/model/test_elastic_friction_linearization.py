@@ -3,8 +3,8 @@
 import casadi as ca
 import numpy as np
 
-from fmu_build.model import system
-from fmu_build.model.parameters import flatten, unflatten
+from sip_physics import system
+from sip_physics.parameters import flatten, unflatten
 
 
 def _elastic_energy(x, P):

@@ -7,8 +7,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build.model import kinematics as kin
-from fmu_build.model.parameters import (DATA_DIR, URDF_BASE_TO_DH0_Z, URDF_TO_DH, check_params,
+from sip_physics import kinematics as kin
+from sip_physics.parameters import (DATA_DIR, URDF_BASE_TO_DH0_Z, URDF_TO_DH, check_params,
                                         flatten, inertia_to_matrix, load_parameter_set,
                                         parameter_layout, unflatten)
 

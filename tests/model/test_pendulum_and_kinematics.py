@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fmu_build.model import kinematics as kin
-from fmu_build.model import pendulum
+from sip_physics import kinematics as kin
+from sip_physics import pendulum
 
 from .pinocchio_reference import build
 

@@ -5,7 +5,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fmu_build.model import system
+from sip_physics import system
 
 from .conftest import random_states
 from .pinocchio_reference import build

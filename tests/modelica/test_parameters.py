@@ -3,7 +3,7 @@
 The .mo values are read through pymoca (continuous models: translated; sampled blocks: parsed
 and flattened), the TOML files with tomllib, the sampled blocks' Python defaults from
 pyfmu_controllers. The link records must hold the TOML numbers exactly (no rounding), and their
-DH-frame values must equal fmu_build.model.parameters' transform of them.
+DH-frame values must equal sip_physics.parameters' transform of them.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from sip_plants import from_modelica as fm
-from fmu_build.model import kinematics as kin
-from fmu_build.model.parameters import DATA_DIR, URDF_TO_DH
+from sip_physics import kinematics as kin
+from sip_physics.parameters import DATA_DIR, URDF_TO_DH
 
 PLANTS = list(fm.MODELS)  # the FMU plants (the experiment plant: its own test below)
 

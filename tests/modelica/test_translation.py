@@ -1,7 +1,7 @@
 """Every continuous model of modelica/SIPCosim, translated by pymoca, against the CasADi models.
 
 At 50 random states, inputs and friction (and joint torque loop) parameters, the derivatives of
-fmu_build/model are put into pymoca's DAE residual F(x, xdot, z, u, p) and the algebraic
+sip_physics are put into pymoca's DAE residual F(x, xdot, z, u, p) and the algebraic
 variables z are solved (Gauss-Newton on all equations): the residual must vanish to 1e-9
 relative. A negative control shows that a wrong derivative does not pass. A model pymoca
 cannot translate fails here with pymoca's message (sip_plants.from_modelica.ModelicaError).
@@ -15,8 +15,8 @@ import pytest
 from scipy.sparse.linalg import spsolve
 
 from sip_plants import from_modelica as fm
-from fmu_build.model import pendulum, system
-from fmu_build.model.parameters import load_parameter_set, unflatten, flatten
+from sip_physics import pendulum, system
+from sip_physics.parameters import load_parameter_set, unflatten, flatten
 
 N_SAMPLES = 50
 TOL = 1e-9

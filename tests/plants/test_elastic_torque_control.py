@@ -8,9 +8,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu_build.model import dynamics as dyn
-from fmu_build.model import system
-from fmu_build.model.parameters import symbolic
+from sip_physics import dynamics as dyn
+from sip_physics import system
+from sip_physics.parameters import symbolic
 
 NAME = "SphericalPendulumRobotElastic"
 

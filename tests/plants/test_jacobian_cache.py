@@ -1,6 +1,6 @@
 """fmi2GetDirectionalDerivative answered from a Jacobian computed once per state (issue 12, 4).
 
-The robot plants carry the analytic Jacobian of fmu_build/model/dynamics_derivatives.py; the
+The robot plants carry the analytic Jacobian of sip_physics/dynamics_derivatives.py; the
 FMU evaluates it once after x, u or p changed (every such change clears the cache, as it clears
 the derivatives' cache), keeps the rows of the last list of unknowns, and answers each seed from
 the Jacobian's columns.

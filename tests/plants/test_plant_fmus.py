@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from fmu_build.model import system
+from sip_physics import system
 from sip_plants.plants import PLANTS
 from fmu_build.validate import validate_fmu
 

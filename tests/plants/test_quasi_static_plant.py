@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from fmu_build.model import singular_perturbation as sp
-from fmu_build.model import system
-from fmu_build.model.parameters import load_parameter_set
+from sip_physics import singular_perturbation as sp
+from sip_physics import system
+from sip_physics.parameters import load_parameter_set
 
 NAME = "SphericalPendulumRobotQuasiStatic"
 T_END, DT = 0.3, 1e-3

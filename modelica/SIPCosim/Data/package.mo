@@ -1,5 +1,5 @@
 within SIPCosim;
-package Data "Inertial data of the bodies (one record per body, values and sources of fmu_build/model/data/*.toml)"
+package Data "Inertial data of the bodies (one record per body, values and sources of sip_physics/data/*.toml)"
   annotation (Documentation(info="<html>
 <p>Body k (k = 1..9) is described by the record <code>Linkk</code>, which extends
 <a href=\"modelica://SIPCosim.Data.LinkData\">LinkData</a>. Links 1-6 are the CAD inertials of

@@ -1,6 +1,6 @@
 """Parameter sets of the 9-DOF system, with provenance, numeric or symbolic.
 
-A set is a TOML file in ``fmu_build/model/data`` (``default.toml``); every value carries its
+A set is a TOML file in ``sip_physics/data`` (``default.toml``); every value carries its
 source. Robot links 1-6 come from the public LWR 4+ URDF and are transformed here into the DH
 frames of thesis Table 2.2. :class:`Params` holds values as nested Python lists of scalars,
 so the same model code runs on floats (numerics, tests) and on CasADi SX (FMU parameters).
