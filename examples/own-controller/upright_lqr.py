@@ -48,11 +48,14 @@ def definition(x_eq, tau_eq, K, Ts: float = TS) -> Component:
     q, qd, enable = ca.SX.sym("q_meas", 9), ca.SX.sym("qd_meas", 9), ca.SX.sym("enable")
     k, xe, te = ca.SX.sym("K", 7, 18), ca.SX.sym("x_eq", 18), ca.SX.sym("tau_eq", 7)
     tau = te + ca.mtimes(k, xe - ca.vertcat(q, qd))
-    params = ([Var(f"K[{i + 1},{j + 1}]", "1", "state feedback gain (4.4)", float(K[i, j]))
+    # x = [q; qd]: angles in rad, then rates in rad/s; K maps them to torques
+    x_unit = ["rad"] * 9 + ["rad/s"] * 9
+    k_unit = ["N.m/rad"] * 9 + ["N.m.s/rad"] * 9
+    params = ([Var(f"K[{i + 1},{j + 1}]", k_unit[j], "state feedback gain (4.4)", float(K[i, j]))
                for j in range(18) for i in range(7)]            # column-major, as ca.SX.sym
-              + [Var(f"x_eq[{j + 1}]", "1", "equilibrium state [q; qd]", float(x_eq[j]))
+              + [Var(f"x_eq[{j + 1}]", x_unit[j], "equilibrium state [q; qd]", float(x_eq[j]))
                  for j in range(18)]
-              + [Var(f"tau_eq[{i + 1}]", "Nm", "gravity torque at the equilibrium",
+              + [Var(f"tau_eq[{i + 1}]", "N.m", "gravity torque at the equilibrium",
                      float(tau_eq[i])) for i in range(7)])
     inputs = ([Var(f"q_meas[{i + 1}]", "rad", "measured joint angle", float(x_eq[i]))
                for i in range(9)]
@@ -62,7 +65,7 @@ def definition(x_eq, tau_eq, K, Ts: float = TS) -> Component:
         kind=SAMPLED, name="UprightLQR", description="stationary joint-space LQR (4.4) at the upright posture",
         x=ca.SX(0, 1), u=ca.vertcat(q, qd, enable), p=ca.vertcat(ca.vec(k), xe, te),
         t=ca.SX.sym("t"), y=tau, x_next=ca.SX(0, 1), x0=ca.SX(0, 1), states=[],
-        inputs=inputs, outputs=[Var(f"tau[{i + 1}]", "Nm", "joint torque") for i in range(7)],
+        inputs=inputs, outputs=[Var(f"tau[{i + 1}]", "N.m", "joint torque") for i in range(7)],
         parameters=params, Ts=Ts)
 
 
