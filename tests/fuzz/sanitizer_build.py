@@ -101,6 +101,13 @@ def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
     if runtime_dir is not None:
         for f in ("runtime.c", "runtime.h", "fmi2.c"):
             shutil.copy(Path(runtime_dir) / f, src / f)
+        if (Path(runtime_dir) / "model.h").exists():
+            shutil.copy(Path(runtime_dir) / "model.h", src / "model.h")
+            model_c = src / "model.c"
+            model_c.write_text(_model_c_for_old_runtime(model_c.read_text(),
+                                                        (src / "model.h").read_text()))
+        if (Path(runtime_dir) / "fmi2_harness.c").exists():
+            harness = Path(runtime_dir) / "fmi2_harness.c"
     inputs = [*src.iterdir(), harness]
     key = _digest(inputs, " ".join(CFLAGS) + " ".join(sorted(RUNTIME_FILES)))
     final = cache / f"{name}-{key}"
@@ -146,13 +153,46 @@ def sanitizer_report(stderr: str) -> bool:
     return any(m in stderr for m in REPORT_MARKERS)
 
 
+# The last harness written for the runtime API of before the component contract (model.h with
+# a `names` array instead of the variable table): an old runtime is rebuilt with it.
+HARNESS_REV_FOR_OLD_RUNTIMES = "13613a9"
+
+
+def _git_show(rev: str, path: str) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"],
+                          capture_output=True, text=True, check=True).stdout
+
+
 def _runtime_from_git(rev: str, dest: Path) -> Path:
+    """runtime.c/.h, fmi2.c and model.h of git revision ``rev``; for a revision before the
+    variable table (its model.h has ``names``), also the harness written for that API."""
     dest.mkdir(parents=True, exist_ok=True)
-    for f in ("runtime.c", "runtime.h", "fmi2.c"):
-        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:fmu_build/runtime/{f}"],
-                              capture_output=True, text=True, check=True).stdout
-        (dest / f).write_text(text)
+    for f in ("runtime.c", "runtime.h", "fmi2.c", "model.h"):
+        (dest / f).write_text(_git_show(rev, f"fmu_build/runtime/{f}"))
+    if "rt_variable" not in (dest / "model.h").read_text():
+        (dest / "fmi2_harness.c").write_text(
+            _git_show(HARNESS_REV_FOR_OLD_RUNTIMES, "tests/fuzz/fmi2_harness.c"))
     return dest
+
+
+_TABLE = re.compile(r"static const rt_variable variables\[\] = \{(.*?)\n\};", re.S)
+_ROW = re.compile(r'\{\s*\d+,\s*\d+,\s*\d+,\s*-?\d+,\s*("(?:[^"\\]|\\.)*")\}')
+
+
+def _model_c_for_old_runtime(text: str, model_h: str) -> str:
+    """A generated model.c for a runtime from before the variable table: the table becomes the
+    ``names`` array in value-reference order (the value references did not change), and the
+    Jacobian slot goes if that runtime's model.h has none."""
+    m = _TABLE.search(text)
+    if not m:
+        return text
+    names = _ROW.findall(m.group(1))
+    text = text[:m.start()] + ("static const char* const names[] = {" + ", ".join(names) + "};")\
+        + text[m.end():]
+    text = re.sub(r"\bvariables, \d+,", "names,", text, count=1)
+    if "rt_function jac" not in model_h:  # the initializer's last entry is the jac slot
+        text = re.sub(r",\s*\{[^{}]*\}\s*\n\};\s*$", "\n};\n", text.rstrip() + "\n", count=1)
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
