@@ -1,4 +1,5 @@
-"""Compliance checks of a built FMU: fmpy's modelDescription validation plus behaviour.
+"""Compliance checks of a built FMU: fmpy's modelDescription validation plus behaviour (FMI 2.0
+here, FMI 3.0 in :mod:`fmu_build.validate3`).
 
 ``validate_fmu(path)`` returns one string per problem; an empty list means the FMU passed.
 The behavioural checks load the binary with fmpy and call the FMI functions directly.
@@ -307,8 +308,8 @@ def validate_fmu(path: str | Path) -> list[str]:
         md = read_model_description(path)
     except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions for broken archives
         return [f"cannot read the FMU: {e}"]
-    if md.fmiVersion != "2.0":
-        return [f"fmiVersion is {md.fmiVersion}, expected 2.0"]
+    if md.fmiVersion not in ("2.0", "3.0"):
+        return [f"fmiVersion is {md.fmiVersion}, expected 2.0 or 3.0"]
     try:
         unzipdir = extract_fmu(path, prefix="sip-cosim-validate-")
     except FmuArchiveError as e:
@@ -316,7 +317,12 @@ def validate_fmu(path: str | Path) -> list[str]:
     except OSError as e:
         return [f"cannot extract the FMU: {e}"]
     try:
-        _check_behaviour(unzipdir, md, problems)
+        if md.fmiVersion == "3.0":
+            from .validate3 import check_behaviour
+
+            check_behaviour(unzipdir, md, problems)
+        else:
+            _check_behaviour(unzipdir, md, problems)
     except Exception as e:  # noqa: BLE001 - e.g. no binary for this platform
         if not any(str(e) in p for p in problems):  # one line per problem
             problems.append(f"cannot load the FMU's binary: {e}")
