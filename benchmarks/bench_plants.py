@@ -41,17 +41,10 @@ from sip_plants.plants import PLANTS  # noqa: E402
 WORK = ROOT / "build" / "bench"
 
 
-def _compile_harness() -> Path:
-    exe = WORK / "fmu_calls"
-    src = ROOT / "benchmarks" / "fmu_calls.c"
-    if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
-        subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
-    return exe
-
-
-def _compile_harness3() -> Path:
-    exe = WORK / "fmu_calls3"
-    src = ROOT / "benchmarks" / "fmu_calls3.c"
+def _compile_harness(name: str = "fmu_calls") -> Path:
+    """benchmarks/<name>.c compiled into build/bench (fmu_calls: FMI 2, fmu_calls3: FMI 3)."""
+    exe = WORK / name
+    src = ROOT / "benchmarks" / f"{name}.c"
     if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
         subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
     return exe
@@ -178,7 +171,7 @@ def main() -> None:
         shutil.copy(p3, fmu3)
     exe = _compile_harness()
     per_plant = {name: _time_fmu(exe, path) for name, path in fmus.items()}
-    fmi3_rigid = _time_fmu(_compile_harness3(), fmu3)
+    fmi3_rigid = _time_fmu(_compile_harness("fmu_calls3"), fmu3)
     from pinocchio_reference import build as build_pinocchio
 
     model, _ = build_pinocchio()
