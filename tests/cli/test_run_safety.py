@@ -15,32 +15,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cosim"))
 
-from cosim_test_models import gain, integrator  # noqa: E402
+from cosim_test_models import feedback_scenario, gain, integrator  # noqa: E402
 
 from cosim.results import read_csv  # noqa: E402
 
 H = 1e-3
-LOOP = """
-name = "{name}"
-description = "integrator with proportional feedback"
-stop_time = {stop}
-fmu_dir = "{fmu_dir}"
-[fmus.plant]
-file = "Integrator.fmu"
-parameters = {{ x0 = 1.0, a = 0.0 }}
-[fmus.ctrl]
-file = "Gain.fmu"
-parameters = {{ k = {k} }}
-[[connections]]
-from = "plant.x"
-to = "ctrl.u"
-[[connections]]
-from = "ctrl.y"
-to = "plant.u"
-[record]
-variables = ["plant.x", "ctrl.y"]
-interval = {interval}
-"""
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +36,7 @@ def fmus(tmp_path_factory) -> Path:
 def scenario(tmp_path, fmus):
     def write(name="loop", stop=0.5, k=-2.0, interval=1) -> Path:
         p = tmp_path / f"{name}.toml"
-        p.write_text(LOOP.format(name=name, stop=stop, k=k, interval=interval, fmu_dir=fmus))
+        p.write_text(feedback_scenario(k, a=0.0, name=name, stop=stop, interval=interval, fmu_dir=fmus))
         return p
     return write
 

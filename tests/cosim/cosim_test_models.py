@@ -61,3 +61,30 @@ def oscillator(name: str = "Oscillator") -> Component:
                     Var("v0", "m/s", "initial velocity", start=0.0)],
         state_is_output=[True, True],
     )
+
+
+def feedback_scenario(k: float, *, a: float | None = None, x0: float = 1.0, stop: float = 0.5,
+                      name: str | None = None,
+                      description: str | None = "integrator with proportional feedback",
+                      fmu_dir: str = "@FMU_DIR@", coupling: str | None = None,
+                      step_size: float | None = None, record=("plant.x", "ctrl.y"),
+                      interval: int | None = None) -> str:
+    """Scenario TOML of the tests' closed loop: ``Integrator`` (x' = a x + u) fed back through
+    ``Gain`` (u = k x), so x(t) = x0 exp((a + k) t). ``@FMU_DIR@`` is replaced by the
+    ``scenario_file`` fixture; optional keys are left out when None."""
+    head = [f'name = "{name}"'] if name is not None else []
+    head += [f'description = "{description}"'] if description else []
+    head.append(f"stop_time = {stop}")
+    head += [f"step_size = {step_size}"] if step_size is not None else []
+    head += [f'coupling = "{coupling}"'] if coupling is not None else []
+    plant = f"x0 = {x0}" + ("" if a is None else f", a = {a}")
+    lines = head + [
+        f'fmu_dir = "{fmu_dir}"',
+        "[fmus.plant]", 'file = "Integrator.fmu"', f"parameters = {{ {plant} }}",
+        "[fmus.ctrl]", 'file = "Gain.fmu"', f"parameters = {{ k = {k} }}",
+        "[[connections]]", 'from = "plant.x"', 'to = "ctrl.u"',
+        "[[connections]]", 'from = "ctrl.y"', 'to = "plant.u"',
+        "[record]", "variables = [" + ", ".join(f'"{r}"' for r in record) + "]",
+    ]
+    lines += [f"interval = {interval}"] if interval is not None else []
+    return "\n" + "\n".join(lines) + "\n"

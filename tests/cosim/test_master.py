@@ -20,28 +20,15 @@ import pytest
 from cosim.graph import find_algebraic_loop, schedule
 from cosim.master import FmuError, Master, simulate
 from cosim.scenario import AlgebraicLoopError, Connection, load_scenario, resolve
+from cosim_test_models import feedback_scenario
 
 H = 1e-3
-LOOP = """
-stop_time = {stop}
-step_size = 0.001
-coupling = "{coupling}"
-fmu_dir = "@FMU_DIR@"
-[fmus.plant]
-file = "Integrator.fmu"
-parameters = {{ x0 = 1.0 }}
-[fmus.ctrl]
-file = "Gain.fmu"
-parameters = {{ k = {k} }}
-[[connections]]
-from = "plant.x"
-to = "ctrl.u"
-[[connections]]
-from = "ctrl.y"
-to = "plant.u"
-[record]
-variables = ["plant.x", "ctrl.y", "plant.u"]
-"""
+
+
+def _loop(k: float, *, stop: float, coupling: str) -> str:
+    """The feedback loop with the coupling scheme and the plant's input recorded."""
+    return feedback_scenario(k, stop=stop, coupling=coupling, step_size=0.001, description=None,
+                             record=("plant.x", "ctrl.y", "plant.u"))
 
 
 def run(path, **kw):
@@ -50,7 +37,7 @@ def run(path, **kw):
 
 def test_gauss_seidel_proportional_feedback_is_exact(scenario_file):
     K = 2.0
-    res = run(scenario_file(LOOP.format(stop=1.0, coupling="gauss-seidel", k=-K)))
+    res = run(scenario_file(_loop(-K, stop=1.0, coupling="gauss-seidel")))
     k = np.arange(1001)
     assert res.steps == 1000 and res.time.shape == (1001,)
     np.testing.assert_allclose(res.time, k * H, rtol=0, atol=1e-15)
@@ -65,7 +52,7 @@ def test_gauss_seidel_proportional_feedback_is_exact(scenario_file):
 
 def test_jacobi_is_exactly_one_step_late(scenario_file):
     K = 2.0
-    path = scenario_file(LOOP.format(stop=1.0, coupling="gauss-seidel", k=-K))
+    path = scenario_file(_loop(-K, stop=1.0, coupling="gauss-seidel"))
     res_gs = run(path)
     res_j = run(path, coupling="jacobi")
     assert res_j.coupling == "jacobi"
@@ -153,7 +140,7 @@ def test_oscillator_matches_fmpy_simulate_fmu_and_the_analytic_solution(scenario
 
 
 def test_record_interval_and_recorded_parameters(scenario_file):
-    text = LOOP.format(stop=0.1, coupling="gauss-seidel", k=-2.0).replace(
+    text = _loop(-2.0, stop=0.1, coupling="gauss-seidel").replace(
         'variables = ["plant.x", "ctrl.y", "plant.u"]',
         'variables = ["plant.x", "ctrl.k", "plant.a"]\ninterval = 30')
     res = run(scenario_file(text))
@@ -167,7 +154,7 @@ def test_record_interval_and_recorded_parameters(scenario_file):
 
 
 def test_quiet_run_prints_nothing_and_progress_goes_to_stderr(scenario_file, capsys):
-    path = scenario_file(LOOP.format(stop=0.2, coupling="gauss-seidel", k=-1.0))
+    path = scenario_file(_loop(-1.0, stop=0.2, coupling="gauss-seidel"))
     run(path, quiet=True)
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
@@ -210,7 +197,7 @@ to = "a.u"
 def test_output_without_dependencies_attribute_is_direct_feedthrough(scenario_file, fmu_dir,
                                                                       tmp_path):
     # the Integrator's output x declares dependencies on its state only: no feedthrough, no loop
-    text = LOOP.format(stop=0.1, coupling="gauss-seidel", k=-1.0).replace("@FMU_DIR@",
+    text = _loop(-1.0, stop=0.1, coupling="gauss-seidel").replace("@FMU_DIR@",
                                                                           str(tmp_path))
     shutil.copy(fmu_dir / "Gain.fmu", tmp_path / "Gain.fmu")
     src = fmu_dir / "Integrator.fmu"
@@ -267,7 +254,7 @@ def test_loop_detection_and_schedule_on_a_supervisor_like_graph():
 
 
 def test_fmu_error_aborts_with_fmu_name_call_time_and_log(scenario_file):
-    text = LOOP.format(stop=1.0, coupling="gauss-seidel", k=1.0).replace(
+    text = _loop(1.0, stop=1.0, coupling="gauss-seidel").replace(
         "x0 = 1.0", "x0 = 1.0, a = 1000.0")
     with pytest.raises(FmuError) as ei:
         run(scenario_file(text))
@@ -285,7 +272,7 @@ def test_fmu_error_aborts_with_fmu_name_call_time_and_log(scenario_file):
 
 
 def test_failed_parameter_check_is_reported_at_initialization(scenario_file):
-    text = LOOP.format(stop=1.0, coupling="gauss-seidel", k=1.0).replace("x0 = 1.0", "b = 0.0")
+    text = _loop(1.0, stop=1.0, coupling="gauss-seidel").replace("x0 = 1.0", "b = 0.0")
     with pytest.raises(FmuError) as ei:
         run(scenario_file(text))
     e = ei.value

@@ -12,28 +12,9 @@ from cosim.master import FmuError
 from cosim.results import (IncompleteResultsError, OutDirError, compare, compare_metrics,
                            list_scenarios, read_csv, run_scenario)
 from cosim.scenario import ScenarioError
+from cosim_test_models import feedback_scenario
 
 H = 1e-3
-TEXT = """
-name = "{name}"
-description = "integrator with proportional feedback"
-stop_time = 0.5
-fmu_dir = "@FMU_DIR@"
-[fmus.plant]
-file = "Integrator.fmu"
-parameters = {{ x0 = 1.0, a = {a} }}
-[fmus.ctrl]
-file = "Gain.fmu"
-parameters = {{ k = {k} }}
-[[connections]]
-from = "plant.x"
-to = "ctrl.u"
-[[connections]]
-from = "ctrl.y"
-to = "plant.u"
-[record]
-variables = ["plant.x", "ctrl.y"]
-"""
 
 
 def leftovers(parent):
@@ -41,7 +22,7 @@ def leftovers(parent):
 
 
 def test_complete_results_folder(scenario_file, tmp_path):
-    path = scenario_file(TEXT.format(name="fb", a=0.0, k=-2.0))
+    path = scenario_file(feedback_scenario(-2.0, a=0.0, name="fb"))
     out = tmp_path / "results" / "fb"
     r = run_scenario(path, out_dir=out, quiet=True)
     assert r.out_dir == out
@@ -82,7 +63,7 @@ def test_complete_results_folder(scenario_file, tmp_path):
 
 def test_failed_run_is_marked_incomplete(scenario_file, tmp_path):
     # x = e^(1000 t) overflows near 0.71 s: the plant FMU returns fmi2Error
-    text = TEXT.format(name="boom", a=1000.0, k=1.0).replace("stop_time = 0.5", "stop_time = 1.0")
+    text = feedback_scenario(1.0, a=1000.0, name="boom").replace("stop_time = 0.5", "stop_time = 1.0")
     out = tmp_path / "boom"
     with pytest.raises(FmuError) as ei:
         run_scenario(scenario_file(text), out_dir=out, quiet=True)
@@ -101,7 +82,7 @@ def test_failed_run_is_marked_incomplete(scenario_file, tmp_path):
 
 
 def test_scenario_errors_write_nothing(scenario_file, tmp_path):
-    text = TEXT.format(name="bad", a=0.0, k=-1.0).replace('to = "ctrl.u"', 'to = "ctrl.uu"')
+    text = feedback_scenario(-1.0, a=0.0, name="bad").replace('to = "ctrl.u"', 'to = "ctrl.uu"')
     out = tmp_path / "bad"
     with pytest.raises(ScenarioError):
         run_scenario(scenario_file(text), out_dir=out, quiet=True)
@@ -114,14 +95,14 @@ def test_a_foreign_folder_is_not_overwritten(scenario_file, tmp_path):
     (out / "notes.txt").write_text("keep me")
     for force in (False, True):  # --force replaces earlier results only, never this
         with pytest.raises(FileExistsError, match="not a cosim results folder"):
-            run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out,
+            run_scenario(scenario_file(feedback_scenario(-1.0, a=0.0, name="x")), out_dir=out,
                          quiet=True, force=force)
     assert (out / "notes.txt").read_text() == "keep me" and len(list(out.iterdir())) == 1
     assert not leftovers(tmp_path)
 
 
 def test_out_dir_errors_name_the_folder_given(scenario_file, tmp_path):
-    path = scenario_file(TEXT.format(name="x", a=0.0, k=-1.0))
+    path = scenario_file(feedback_scenario(-1.0, a=0.0, name="x"))
     (tmp_path / "afile").write_text("")
     with pytest.raises(OutDirError) as ei:
         run_scenario(path, out_dir=tmp_path / "afile" / "x", quiet=True)
@@ -137,7 +118,7 @@ def test_out_dir_errors_name_the_folder_given(scenario_file, tmp_path):
 def test_an_empty_existing_folder_is_used(scenario_file, tmp_path):
     out = tmp_path / "empty"
     out.mkdir()
-    run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out, quiet=True)
+    run_scenario(scenario_file(feedback_scenario(-1.0, a=0.0, name="x")), out_dir=out, quiet=True)
     assert (out / "metrics.json").is_file() and not leftovers(tmp_path)
 
 
@@ -145,7 +126,7 @@ def test_a_locked_folder_is_refused(scenario_file, tmp_path):
     """While another run holds the folder's lock (here: this process), a run is refused at
     once and writes nothing; after release the lock file is gone."""
     out = tmp_path / "busy"
-    path = scenario_file(TEXT.format(name="x", a=0.0, k=-1.0))
+    path = scenario_file(feedback_scenario(-1.0, a=0.0, name="x"))
     with results._claim(out) as ok:
         assert ok
         with pytest.raises(OutDirError, match="being written by another cosim run"):
@@ -161,7 +142,7 @@ def test_interrupt_leaves_a_complete_incomplete_folder(scenario_file, tmp_path, 
                                                        where):
     """Ctrl-C during the run or while a file is half written: one folder, marked INCOMPLETE,
     with every sample simulated so far in timeseries.csv, and no temporary file anywhere."""
-    path = scenario_file(TEXT.format(name="x", a=0.0, k=-2.0))
+    path = scenario_file(feedback_scenario(-2.0, a=0.0, name="x"))
     real_write_csv = results.write_csv
     if where == "simulation":
         real_run = results.Master.run
@@ -220,9 +201,9 @@ def test_interrupt_leaves_a_complete_incomplete_folder(scenario_file, tmp_path, 
 
 def test_default_out_dir_and_compare(scenario_file, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    a = run_scenario(scenario_file(TEXT.format(name="slow", a=0.0, k=-1.0), "a.toml"), quiet=True)
+    a = run_scenario(scenario_file(feedback_scenario(-1.0, a=0.0, name="slow"), "a.toml"), quiet=True)
     assert a.out_dir.parent.name == "results" and a.out_dir.name.startswith("slow-")
-    b = scenario_file(TEXT.format(name="fast", a=0.0, k=-4.0), "b.toml")
+    b = scenario_file(feedback_scenario(-4.0, a=0.0, name="fast"), "b.toml")
     table = compare([str(a.out_dir), str(b)])
     lines = table.splitlines()
     assert lines[0].split()[-2:] == ["slow", "fast"]
@@ -243,7 +224,7 @@ def test_jacobi_delay_is_one_step_per_feedthrough_hop(scenario_file, tmp_path):
     from cosim.results import CouplingRefused
     from cosim.scenario import load_scenario, resolve
 
-    path = scenario_file(TEXT.format(name="fb", a=0.0, k=-2.0))
+    path = scenario_file(feedback_scenario(-2.0, a=0.0, name="fb"))
     loop = worst_jacobi_loop(resolve(load_scenario(path)))
     assert loop.fmus == ("ctrl", "plant") and loop.hops == ("ctrl",)
     with pytest.raises(CouplingRefused, match="passes 1 direct-feedthrough FMU"):
@@ -278,7 +259,7 @@ def test_interrupt_before_anything_was_simulated_leaves_nothing(scenario_file, t
     monkeypatch.setattr(results.Master, "run", run)
     out = tmp_path / "r"
     with pytest.raises(KeyboardInterrupt) as ei:
-        run_scenario(scenario_file(TEXT.format(name="x", a=0.0, k=-1.0)), out_dir=out,
+        run_scenario(scenario_file(feedback_scenario(-1.0, a=0.0, name="x")), out_dir=out,
                      quiet=True)
     assert getattr(ei.value, "out_dir", None) is None
     assert not out.exists() and not leftovers(tmp_path)
