@@ -9,6 +9,7 @@ runtime/model.h); everything FMI-specific is the generic runtime in ``fmu_build/
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -131,6 +132,30 @@ def _casadi_c(funcs: list[ca.Function], fname: str, prefix: str, tmp: Path) -> d
     return {n: (tmp / n).read_text() for n in (f"{stem}.c", f"{stem}.h")}
 
 
+# The Jacobian never steps a simulation: it only answers directional derivatives. So it is also
+# compiled for CPUs with FMA (chosen when the FMU is loaded, by the GNU ifunc resolver behind
+# target_clones; other CPUs and compilers run the default code) and may contract a*b + c into
+# one rounding: about 1.5x faster on this project's machine (3.5 -> 2.3 us for the rigid
+# plant), results within a few ulp of the default code. Everything that steps a simulation
+# (ode, out, update, x0) stays default code, so results are the same on every x86-64 CPU.
+CPU_CLONES_HEADER = """/* fmu_build: see fmu_build/codegen.py, CPU_CLONES_HEADER */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#pragma GCC optimize("fp-contract=fast")
+#define SIP_CPU_CLONES __attribute__((target_clones("fma", "default")))
+#else
+#define SIP_CPU_CLONES
+#endif
+"""
+_STATIC_FN = re.compile(r"^static int (casadi_f\d+)\(", re.M)
+
+
+def with_cpu_clones(c_text: str) -> str:
+    """``c_text`` (CasADi C of the Jacobian) with every function body cloned for FMA CPUs."""
+    if not _STATIC_FN.search(c_text):
+        raise ValueError("no CasADi function body found to clone")
+    return CPU_CLONES_HEADER + _STATIC_FN.sub(r"SIP_CPU_CLONES static int \1(", c_text)
+
+
 # ------------------------------------------------------------------ model.c and CMakeLists.txt
 
 
@@ -221,6 +246,7 @@ def continuous_sources(defn: Component, ident: str, table: list[VariableRow],
         files.update(_casadi_c(main, f"{ident}_model.c", f"{ident}_m_", Path(tmp)))
         files.update(_casadi_c([fwd], f"{ident}_fwd.c", f"{ident}_f_", Path(tmp)))
         files.update(_casadi_c([jac], f"{ident}_jac.c", f"{ident}_j_", Path(tmp)))
+    files[f"{ident}_jac.c"] = with_cpu_clones(files[f"{ident}_jac.c"])
     sizes = (len(defn.states), len(defn.inputs), len(defn.outputs), len(defn.parameters))
     slots = dict.fromkeys(("ode", "out", "x0", "checks", "fwd", "jac"), True)
     files["model.c"] = _model_c(ident, "RT_CONTINUOUS", sizes, table, defn.inputs,

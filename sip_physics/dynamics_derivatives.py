@@ -22,11 +22,11 @@ body dynamics algorithms", RSS 2018):
 Result for the rigid plant: 13.4 k operations (the Jacobian d(xdot; y)/d(x; u) with the tool
 position rows), exact to 1e-13 against CasADi's automatic Jacobian and to 1e-9 against
 Pinocchio's computeABADerivatives on its independent model (tests/model/test_dynamics_
-derivatives.py). The FMU's whole Jacobian requested seed by seed costs about 6.5 evaluations
-of fmi2GetDerivatives (0.75 of Pinocchio's computeABADerivatives in C++, a quarter of forward
-differences; ``cosim bench plants``, key ``jacobian``). The generated code (about 165 kB of
-machine code) no longer fits the instruction cache, so its time follows its size rather than
-its operation count.
+derivatives.py). The FMU's whole Jacobian requested seed by seed costs about 5 evaluations
+of fmi2GetDerivatives (0.6 of Pinocchio's computeABADerivatives in C++, a fifth of forward
+differences; ``cosim bench plants``, key ``jacobian``). Its generated code (about 165 kB of
+machine code) runs at half the operations per ns of the derivatives; compiled for FMA CPUs
+(fmu_build/codegen.py, ``CPU_CLONES_HEADER``) it is about 1.4x faster.
 """
 
 from __future__ import annotations

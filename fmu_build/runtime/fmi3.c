@@ -22,9 +22,13 @@ typedef struct {
     rt_instance S; /* first, so that rt_instance* and Fmi3Instance* convert */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logMessage;
-    /* element value references of the last directional derivative's knowns and unknowns */
-    unsigned *dd_knowns, *dd_unknowns;
-    size_t dd_knowns_cap, dd_unknowns_cap;
+    /* the last directional derivative's knowns and unknowns, with their elements */
+    struct element_list {
+        fmi3ValueReference* vr; /* the FMI 3 value references, as checked */
+        size_t n, n_elements;   /* n = (size_t)-1: nothing checked */
+        unsigned* elements;     /* the core value references of their elements */
+        size_t vr_cap, elements_cap;
+    } dd_knowns, dd_unknowns;
 } Fmi3Instance;
 
 /* ---------------------------------------------------------------- callbacks */
@@ -130,21 +134,39 @@ static fmi3Status count_values(rt_instance* S, const char* f, const fmi3ValueRef
     return fmi3OK;
 }
 
-/* The core (element) value references of the FMI 3 variables vr[0..nvr-1] (checked by
- * count_values to have n_elements in all) into *buf, grown on demand. */
-static fmi3Status expand_elements(Fmi3Instance* I, const char* f, const fmi3ValueReference vr[],
-                                  size_t nvr, size_t n_elements, unsigned** buf, size_t* cap) {
+static int grow(void** buf, size_t* cap, size_t n, size_t size) {
+    void* grown;
+    if (n <= *cap) return 1;
+    grown = realloc(*buf, n * size);
+    if (!grown) return 0;
+    *buf = grown;
+    *cap = n;
+    return 1;
+}
+
+/* The knowns or unknowns vr[0..nvr-1] of a directional derivative with n_values elements in
+ * all: checked (count_values) and expanded into L->elements, the core value references of the
+ * arrays' elements in row-major order. The same list as the last call's is neither checked nor
+ * expanded again, so seed-by-seed calls cost a comparison of a few references. */
+static fmi3Status element_list(Fmi3Instance* I, const char* f, struct element_list* L,
+                               const fmi3ValueReference vr[], size_t nvr, size_t n_values,
+                               const char* what) {
     size_t k, j, pos = 0;
-    if (n_elements > *cap) {
-        unsigned* grown = (unsigned*)realloc(*buf, n_elements * sizeof *grown);
-        if (!grown) return ERR(&I->S, "%s: out of memory", f);
-        *buf = grown;
-        *cap = n_elements;
-    }
+    if ((vr || nvr == 0) && L->n == nvr && L->n_elements == n_values &&
+        (nvr == 0 || !memcmp(L->vr, vr, nvr * sizeof *vr)))
+        return fmi3OK;
+    L->n = (size_t)-1;
+    if (count_values(&I->S, f, vr, nvr, n_values, T_FLOAT64, what) != fmi3OK) return fmi3Error;
+    if (!grow((void**)&L->vr, &L->vr_cap, nvr, sizeof *vr) ||
+        !grow((void**)&L->elements, &L->elements_cap, n_values, sizeof(unsigned)))
+        return ERR(&I->S, "%s: out of memory", f);
     for (k = 0; k < nvr; k++) {
         const rt_fmi3_variable* v = variable3(vr[k]);
-        for (j = 0; j < v->n; j++) (*buf)[pos++] = rt_fmi3_elements[v->offset + j];
+        for (j = 0; j < v->n; j++) L->elements[pos++] = rt_fmi3_elements[v->offset + j];
     }
+    if (nvr) memcpy(L->vr, vr, nvr * sizeof *vr);
+    L->n = nvr;
+    L->n_elements = n_values;
     return fmi3OK;
 }
 
@@ -315,8 +337,10 @@ void fmi3FreeInstance(fmi3Instance instance) {
     Fmi3Instance* I = (Fmi3Instance*)instance;
     if (!I) return;
     rt_free_arrays(&I->S);
-    free(I->dd_knowns);
-    free(I->dd_unknowns);
+    free(I->dd_knowns.vr);
+    free(I->dd_knowns.elements);
+    free(I->dd_unknowns.vr);
+    free(I->dd_unknowns.elements);
     free(I->S.name);
     free(I);
 }
@@ -583,21 +607,17 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
     Fmi3Instance* I = (Fmi3Instance*)instance;
     BEGIN(fmi3GetDirectionalDerivative, M_READABLE, RT_ANY_TYPE)
     if (!S->m->fwd.eval) return ERR(S, "%s: not provided by %s", F, S->m->model_identifier);
-    /* array variables count all their elements in nSeed and nSensitivity */
-    if (count_values(S, F, knowns, nKnowns, nSeed, T_FLOAT64, "nSeed") != fmi3OK ||
-        count_values(S, F, unknowns, nUnknowns, nSensitivity, T_FLOAT64, "nSensitivity") != fmi3OK)
+    /* array variables count all their elements in nSeed and nSensitivity; the core answers
+     * element by element */
+    if (element_list(I, F, &I->dd_knowns, knowns, nKnowns, nSeed, "nSeed") != fmi3OK ||
+        element_list(I, F, &I->dd_unknowns, unknowns, nUnknowns, nSensitivity,
+                     "nSensitivity") != fmi3OK)
         return fmi3Error;
     if (nSensitivity == 0) return fmi3OK;
     NOT_NULL(sensitivity, F)
     if (nSeed > 0) NOT_NULL(seed, F)
-    /* the core answers element by element: the arrays' elements in row-major order, into
-     * buffers of the instance (kept between calls, so seed-by-seed calls allocate nothing) */
-    if (expand_elements(I, F, knowns, nKnowns, nSeed, &I->dd_knowns, &I->dd_knowns_cap) != fmi3OK ||
-        expand_elements(I, F, unknowns, nUnknowns, nSensitivity, &I->dd_unknowns,
-                        &I->dd_unknowns_cap) != fmi3OK)
-        return fmi3Error;
-    if (rt_directional_vr(S, F, I->dd_unknowns, nSensitivity, I->dd_knowns, nSeed, seed,
-                          sensitivity) != RT_OK)
+    if (rt_directional_vr(S, F, I->dd_unknowns.elements, nSensitivity, I->dd_knowns.elements,
+                          nSeed, seed, sensitivity) != RT_OK)
         return fail(S);
     return fmi3OK;
 }

@@ -162,9 +162,11 @@ int rt_alloc_arrays(rt_instance* S, const char* resource_location) {
     if (m->kind == RT_CONTINUOUS) {
         S->dd_vr = zalloc(S, rt_n_vr(m), sizeof(unsigned int), &f);
         S->dd_row = zalloc(S, rt_n_vr(m), sizeof(int), &f);
+        S->dk_vr = zalloc(S, rt_n_vr(m), sizeof(unsigned int), &f);
     }
     S->jac_ok = 0;
     S->dd_n = 0;
+    S->dk_n = 0;
     if (f) {
         rt_log(S, RT_ERROR, LOG_ERROR, "out of memory while instantiating %s", m->model_identifier);
         return RT_ERROR;
@@ -178,7 +180,8 @@ void rt_free_arrays(rt_instance* S) {
                      (void**)&S->k3, (void**)&S->k4, (void**)&S->xt, (void**)&S->dx,
                      (void**)&S->du, (void**)&S->ddx, (void**)&S->ddy, (void**)&S->arg,
                      (void**)&S->res, (void**)&S->iw, (void**)&S->w, (void**)&S->data,
-                     (void**)&S->jac, (void**)&S->dd_vr, (void**)&S->dd_row, (void**)&S->x_good};
+                     (void**)&S->jac, (void**)&S->dd_vr, (void**)&S->dd_row, (void**)&S->dk_vr,
+                     (void**)&S->x_good};
     size_t i;
     free_states(S); /* FMI: FreeInstance frees all memory the instance's functions allocated */
     for (i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) {
@@ -669,7 +672,7 @@ static int unknown_rows(rt_instance* S, const char* F, const unsigned int* vr, s
                         const int** rows) {
     size_t k;
     int r, fits = n <= rt_n_vr(S->m);
-    if (n == S->dd_n && !memcmp(S->dd_vr, vr, n * sizeof *vr)) {
+    if (n == S->dd_n && (n == 0 || !memcmp(S->dd_vr, vr, n * sizeof *vr))) {
         *rows = S->dd_row;
         return RT_OK;
     }
@@ -678,9 +681,36 @@ static int unknown_rows(rt_instance* S, const char* F, const unsigned int* vr, s
     for (k = 0; k < n; k++)
         if (unknown_row(S, F, vr[k], fits ? &S->dd_row[k] : &r) != RT_OK) return RT_ERROR;
     if (!fits) return RT_OK;
-    memcpy(S->dd_vr, vr, n * sizeof *vr);
+    if (n) memcpy(S->dd_vr, vr, n * sizeof *vr);
     S->dd_n = n;
     *rows = S->dd_row;
+    return RT_OK;
+}
+
+/* The knowns must be states or inputs; a list equal to the last one checked is not checked
+ * again (a memcmp of the references). */
+static int known_kinds(rt_instance* S, const char* F, const unsigned int* vr, size_t n) {
+    size_t j;
+    int i;
+    if (n == 0) return RT_OK;
+    if (n == S->dk_n && !memcmp(S->dk_vr, vr, n * sizeof *vr)) return RT_OK;
+    S->dk_n = 0;
+    for (j = 0; j < n; j++) {
+        rt_var_kind kind = rt_classify(S->m, vr[j], &i);
+        if (kind == V_UNKNOWN) {
+            LOG_ERR(S, "%s: unknown value reference %u", F, vr[j]);
+            return RT_ERROR;
+        }
+        if (kind != V_X && kind != V_U) {
+            LOG_ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
+                    rt_var_name(S->m, vr[j]), vr[j]);
+            return RT_ERROR;
+        }
+    }
+    if (n <= rt_n_vr(S->m)) { /* n > 0 here */
+        memcpy(S->dk_vr, vr, n * sizeof *vr);
+        S->dk_n = n;
+    }
     return RT_OK;
 }
 
@@ -695,22 +725,14 @@ int rt_directional_vr(rt_instance* S, const char* F, const unsigned int* unknown
         LOG_ERR(S, "%s: not provided by %s", F, m->model_identifier);
         return RT_ERROR;
     }
-    for (j = 0; j < n_knowns; j++) { /* everything is checked before anything is computed */
-        rt_var_kind kind = rt_classify(m, knowns[j], &i);
+    /* everything is checked before anything is computed: the seeds at every call, the kinds
+     * of the knowns once per list (a run of calls with the same knowns, one per seed) */
+    for (j = 0; j < n_knowns; j++)
         if (!isfinite(seed[j])) {
             LOG_ERR(S, "%s: seed %g for %s is not finite", F, seed[j], rt_var_name(m, knowns[j]));
             return RT_ERROR;
         }
-        if (kind == V_UNKNOWN) {
-            LOG_ERR(S, "%s: unknown value reference %u", F, knowns[j]);
-            return RT_ERROR;
-        }
-        if (kind != V_X && kind != V_U) {
-            LOG_ERR(S, "%s: known %s (vr %u) must be a state or an input", F,
-                    rt_var_name(m, knowns[j]), knowns[j]);
-            return RT_ERROR;
-        }
-    }
+    if (known_kinds(S, F, knowns, n_knowns) != RT_OK) return RT_ERROR;
     if (unknown_rows(S, F, unknowns, n_unknowns, &rows) != RT_OK) return RT_ERROR;
     if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
     if (m->jac.eval && S->jac) {

@@ -106,6 +106,8 @@ struct rt_instance {
     unsigned int* dd_vr;  /* the unknowns of the last call, up to rt_n_vr entries */
     int* dd_row;          /* their rows: 0..nx+ny-1 in jac, or -1-i for the state x_i */
     size_t dd_n;          /* entries cached (0: none) */
+    unsigned int* dk_vr;  /* the knowns of the last call whose kinds were checked (FMI 3: the */
+    size_t dk_n;          /* elements of its array knowns), up to rt_n_vr entries (0: none) */
 };
 
 /* Lookups in the model's variable table (model.h); no value-reference arithmetic. */

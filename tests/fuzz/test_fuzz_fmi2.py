@@ -167,8 +167,10 @@ def test_cases_fail_on_the_runtime_before_the_fix(harness_before_fix, case):
 
 # ------------------------------------------------------------------ no shared mutable state
 
-# Writable data the C start-up files put into every shared library, not ours.
-CRT_SYMBOLS = {"completed.0", "__dso_handle", "__TMC_END__"}
+# Writable data the C start-up files put into every shared library, not ours; and libgcc's CPU
+# feature record, filled once while the library is loaded (before any instance exists) for the
+# resolver that picks the Jacobian's FMA clone (fmu_build/codegen.py, CPU_CLONES_HEADER).
+CRT_SYMBOLS = {"completed.0", "__dso_handle", "__TMC_END__", "__cpu_model", "__cpu_features2"}
 
 
 @pytest.mark.parametrize("fmu", MAIN + OTHERS)

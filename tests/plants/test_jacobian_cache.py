@@ -213,3 +213,29 @@ def test_unknown_lists_states_duplicates_and_a_rejected_list(plants):
     exp = [2.0 * (ref[i, 3] if kind == "J" else float(i == 3)) for kind, i in (rows_of[vr] for vr in lists[0])]
     assert np.abs(np.array(got) - exp).max() <= 1e-12 * np.abs(ref).max()
     fmu.freeInstance()
+
+
+def test_known_lists_are_checked_until_cached_and_a_rejected_one_never_is(plants):
+    """The kinds of the knowns are checked once per list (the same list again is only compared):
+    a list with an output among its knowns is refused every time, also right after a good list
+    was cached, and the cached good list still answers with the Jacobian's columns."""
+    from fmpy.fmi1 import FMICallException
+
+    plant = plants["SphericalPendulumRobot"]
+    d = plant.defn
+    fmu = _instance(plant, FRICTION)
+    x, u = _state(plant, np.random.default_rng(4))
+    _set(fmu, plant, x, u)
+    ref = np.array(_casadi_jacobian(plant)(x, u, _p(plant, FRICTION)))
+    nx = d.x.numel()
+    ders = [plant.vr[f"der({v.name})"] for v in d.states]
+    knowns = plant.vrs(d.states) + plant.vrs(d.inputs)
+    good = [knowns[2], knowns[nx + 1]]
+    bad = [knowns[2], plant.vrs(d.outputs)[0]]
+    for _ in range(3):
+        got = fmu.getDirectionalDerivative(ders, good, [0.5, 2.0])
+        exp = 0.5 * ref[:nx, 2] + 2.0 * ref[:nx, nx + 1]
+        assert np.abs(np.array(got) - exp).max() <= 1e-12 * np.abs(ref).max()
+        with pytest.raises(FMICallException):
+            fmu.getDirectionalDerivative(ders, bad, [0.5, 2.0])
+    fmu.freeInstance()
