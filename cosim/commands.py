@@ -289,6 +289,8 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
             paths = build_from_modelica(Path(out), force=force, progress=None if quiet else print,
                                         names=names)
         except Exception as e:  # pymoca's or the compiler's message, naming the model
+            if _caused_by_interrupt(e):
+                raise KeyboardInterrupt from e
             print(f"{prog}: {e}", file=sys.stderr)
             return 1
         if not quiet:
@@ -302,9 +304,24 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
         build_report(Path(out), force=force, progress=None if quiet else print, names=names,
                      fmi_version=fmi_version)
     except Exception as e:  # a failed build names the FMU and the compiler error
+        if _caused_by_interrupt(e):
+            raise KeyboardInterrupt from e
         print(f"{prog}: {e}", file=sys.stderr)
         return 1
     return 0
+
+
+def _caused_by_interrupt(e: BaseException) -> bool:
+    """Ctrl-C that reached Python inside a C extension comes back as another exception (CasADi:
+    "SystemError: ... returned a result with an exception set"), with the KeyboardInterrupt in
+    its chain: it is an interruption, not a failed build."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def validate(fmus: list[str]) -> int:

@@ -229,3 +229,26 @@ def test_concurrent_runs_with_default_folders_both_keep_their_results(scenario, 
     folders = sorted((tmp_path / "results").iterdir())
     assert len(folders) == 2 and all((f / "metrics.json").is_file() for f in folders)
     assert all(f.name.startswith("same-") for f in folders) and not hidden(tmp_path / "results")
+
+
+def test_ctrl_c_inside_a_c_extension_is_an_interruption_not_a_failed_build(monkeypatch, tmp_path):
+    """Ctrl-C that lands inside CasADi's C code comes back as a SystemError chained to the
+    KeyboardInterrupt; `cosim build` reports it as interrupted (exit 130), not as a build error."""
+    import fmu_catalog.build
+    from cosim.commands import build
+
+    def interrupted_in_c(*args, **kw):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as e:
+            raise SystemError("<built-in function x> returned a result with an exception set") from e
+
+    monkeypatch.setattr(fmu_catalog.build, "build_report", interrupted_in_c)
+    with pytest.raises(KeyboardInterrupt):
+        build(str(tmp_path / "fmus"), quiet=True)
+
+    def failed(*args, **kw):
+        raise RuntimeError("gcc: error")
+
+    monkeypatch.setattr(fmu_catalog.build, "build_report", failed)
+    assert build(str(tmp_path / "fmus"), quiet=True) == 1
