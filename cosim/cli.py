@@ -124,11 +124,50 @@ class _Parser(argparse.ArgumentParser):
         super().error(message)
 
 
+class _CtrlC:
+    """Python's Ctrl-C handler that also remembers the Ctrl-C: a C extension (CasADi) that
+    checks for signals may take the KeyboardInterrupt and carry on, and the command then ends
+    normally; it must still report the interruption."""
+
+    seen = False
+
+    @classmethod
+    def install(cls):
+        """Installs the handler (not over an ignored SIGINT, nor outside the main thread);
+        returns what to restore, or None."""
+        import signal
+        import threading
+
+        cls.seen = False
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            return None
+        signal.signal(signal.SIGINT, cls._handler)
+        return signal.default_int_handler
+
+    @staticmethod
+    def restore(previous) -> None:
+        import signal
+
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+    @classmethod
+    def _handler(cls, signum, frame):
+        cls.seen = True
+        raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     _Parser.json_wanted = "--json" in argv
+    previous = _CtrlC.install()
     try:
-        return _dispatch(argv)
+        code = _dispatch(argv)
+        if _CtrlC.seen:  # taken by a C extension on the way: still an interruption
+            raise KeyboardInterrupt
+        return code
     except KeyboardInterrupt as e:  # Ctrl-C: one line, the conventional exit code 128 + SIGINT
         where = getattr(e, "out_dir", None)
         print("cosim: interrupted" + (f"; partial results in {where} (marked INCOMPLETE)"
@@ -150,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
 
             print_json_error(type(e).__name__, str(e), internal=True)
         raise
+    finally:
+        _CtrlC.restore(previous)
 
 
 def _dispatch(argv: list[str] | None) -> int:

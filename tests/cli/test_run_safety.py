@@ -252,3 +252,28 @@ def test_ctrl_c_inside_a_c_extension_is_an_interruption_not_a_failed_build(monke
 
     monkeypatch.setattr(fmu_catalog.build, "build_report", failed)
     assert build(str(tmp_path / "fmus"), quiet=True) == 1
+
+
+def test_ctrl_c_taken_by_a_c_extension_still_ends_as_interrupted(monkeypatch, capsys):
+    """A C extension that checks for signals (CasADi) may take the KeyboardInterrupt and carry
+    on; the command then returns normally, and the CLI must still report the Ctrl-C (exit 130).
+    The handler is the CLI's only while it runs."""
+    import cosim.cli as cli
+
+    def swallowing_command(argv):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs between bytecodes
+                pass
+        except KeyboardInterrupt:
+            pass  # what the extension does with it
+        return 0
+
+    monkeypatch.setattr(cli, "_dispatch", swallowing_command)
+    before = signal.getsignal(signal.SIGINT)
+    assert before is signal.default_int_handler
+    assert cli.main(["build"]) == 130
+    assert capsys.readouterr().err == "cosim: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is before
+    monkeypatch.setattr(cli, "_dispatch", lambda argv: 0)
+    assert cli.main(["build"]) == 0  # no Ctrl-C this time: nothing left over
