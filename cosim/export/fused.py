@@ -77,7 +77,7 @@ GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "r
                       "rt_directional_vr"}
 RENAMED_RT_SYMBOLS = {"rt_alloc_arrays", "rt_free_arrays", "rt_set_defaults", "rt_ensure_x0",
                       "rt_check_parameters", "rt_derivatives", "rt_outputs", "rt_get_real",
-                      "rt_do_step", "rt_directional", "rt_state_read"}
+                      "rt_do_step", "rt_state_read"}
 _SIZES = re.compile(r"const rt_model rt_model_info = \{\s*(\"(?:[^\"\\]|\\.)*\"),\s*\"[^\"]*\",\s*"
                     r"RT_(CONTINUOUS|DISCRETE),\s*(\d+),\s*(\d+),\s*(\d+),\s*(\d+),\s*(\d+),")
 

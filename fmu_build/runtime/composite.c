@@ -200,16 +200,6 @@ int cx_derivatives(rt_instance* S) {
     return RT_ERROR;
 }
 
-int cx_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy) {
-    (void)dx;
-    (void)du;
-    (void)dxdot;
-    (void)dy;
-    LOG_ERR(S, "%s is a fused Co-Simulation FMU: it has no directional derivatives",
-            S->m->model_identifier);
-    return RT_ERROR;
-}
-
 int cx_get_real(rt_instance* S, unsigned vr, double* value) {
     int i;
     switch (rt_classify(S->m, vr, &i)) {

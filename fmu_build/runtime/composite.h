@@ -53,7 +53,6 @@ int cx_derivatives(rt_instance* S);
 int cx_outputs(rt_instance* S);
 int cx_get_real(rt_instance* S, unsigned vr, double* value);
 int cx_do_step(rt_instance* S, double t0, double H);
-int cx_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy);
 void cx_state_read(rt_instance* S, const void* buffer);
 
 #endif

@@ -11,5 +11,4 @@
 #define rt_outputs cx_outputs
 #define rt_get_real cx_get_real
 #define rt_do_step cx_do_step
-#define rt_directional cx_directional
 #define rt_state_read cx_state_read

@@ -619,26 +619,12 @@ static int ensure_jacobian(rt_instance* S) {
     return RT_OK;
 }
 
-int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy) {
-    const rt_model* m = S->m;
+/* One forward-mode directional derivative (the generated fwd function): dx (nx), du (nu) ->
+ * dxdot (nx), dy (ny); for a continuous model without an analytic Jacobian. */
+static int forward_mode(rt_instance* S, const double* dx, const double* du, double* dxdot,
+                        double* dy) {
     const double* in[5];
     double* out[2];
-    if (rt_ensure_x0(S) != RT_OK) return RT_ERROR;
-    if (m->jac.eval && S->jac) {
-        /* J (dx; du), skipping zero seeds */
-        int nr = m->nx + m->ny, nz = m->nx + m->nu, r, c;
-        if (ensure_jacobian(S) != RT_OK) return RT_ERROR;
-        for (r = 0; r < m->nx; r++) dxdot[r] = 0.0;
-        for (r = 0; r < m->ny; r++) dy[r] = 0.0;
-        for (c = 0; c < nz; c++) {
-            double s = c < m->nx ? dx[c] : du[c - m->nx];
-            const double* col = S->jac + (size_t)c * (size_t)nr;
-            if (s == 0.0) continue;
-            for (r = 0; r < m->nx; r++) dxdot[r] += col[r] * s;
-            for (r = 0; r < m->ny; r++) dy[r] += col[m->nx + r] * s;
-        }
-        return RT_OK;
-    }
     in[0] = S->x;
     in[1] = S->u;
     in[2] = S->p;
@@ -646,7 +632,7 @@ int rt_directional(rt_instance* S, const double* dx, const double* du, double* d
     in[4] = du;
     out[0] = dxdot;
     out[1] = dy;
-    return call(S, &m->fwd, "fwd", 5, in, 2, out);
+    return call(S, &S->m->fwd, "fwd", 5, in, 2, out);
 }
 
 /* Row of an unknown in J: 0..nx-1 a derivative, nx..nx+ny-1 an output, -1-i the state x_i
@@ -665,6 +651,12 @@ static int unknown_row(rt_instance* S, const char* F, unsigned int vr, int* row)
     }
 }
 
+/* vr[0..n) is the cached list cached[0..n_cached) (the last call's, as checked). */
+static int same_list(const unsigned int* cached, size_t n_cached, const unsigned int* vr,
+                     size_t n) {
+    return n == n_cached && (n == 0 || !memcmp(cached, vr, n * sizeof *vr));
+}
+
 /* Rows of all unknowns: the cached ones if the list is the last call's (a memcmp of the
  * references), else checked and, if it fits, cached. *rows = NULL: too long to cache, the
  * caller classifies each one again (they are valid). */
@@ -672,7 +664,7 @@ static int unknown_rows(rt_instance* S, const char* F, const unsigned int* vr, s
                         const int** rows) {
     size_t k;
     int r, fits = n <= rt_n_vr(S->m);
-    if (n == S->dd_n && (n == 0 || !memcmp(S->dd_vr, vr, n * sizeof *vr))) {
+    if (same_list(S->dd_vr, S->dd_n, vr, n)) {
         *rows = S->dd_row;
         return RT_OK;
     }
@@ -692,8 +684,7 @@ static int unknown_rows(rt_instance* S, const char* F, const unsigned int* vr, s
 static int known_kinds(rt_instance* S, const char* F, const unsigned int* vr, size_t n) {
     size_t j;
     int i;
-    if (n == 0) return RT_OK;
-    if (n == S->dk_n && !memcmp(S->dk_vr, vr, n * sizeof *vr)) return RT_OK;
+    if (n == 0 || same_list(S->dk_vr, S->dk_n, vr, n)) return RT_OK;
     S->dk_n = 0;
     for (j = 0; j < n; j++) {
         rt_var_kind kind = rt_classify(S->m, vr[j], &i);
@@ -778,7 +769,7 @@ int rt_directional_vr(rt_instance* S, const char* F, const unsigned int* unknown
             if (rt_classify(m, knowns[j], &i) == V_X) S->dx[i] += seed[j];
             else S->du[i] += seed[j];
         }
-        if (rt_directional(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return RT_ERROR;
+        if (forward_mode(S, S->dx, S->du, S->ddx, S->ddy) != RT_OK) return RT_ERROR;
         for (k = 0; k < n_unknowns; k++) {
             if (rows) r = rows[k];
             else unknown_row(S, F, unknowns[k], &r);

@@ -147,8 +147,6 @@ int rt_outputs(rt_instance* S);           /* fills S->y; non-finite: see rt_repo
 int rt_get_real(rt_instance* S, unsigned vr, double* value);
 /* On failure the state and time are those before the call (the last successful time). */
 int rt_do_step(rt_instance* S, double t0, double H);
-/* seeds dx (nx), du (nu) -> dxdot (nx), dy (ny), for continuous models */
-int rt_directional(rt_instance* S, const double* dx, const double* du, double* dxdot, double* dy);
 /* The FMI GetDirectionalDerivative of both versions, after their argument-count and NULL
  * checks: sensitivity[k] = sum_j d unknowns[k] / d knowns[j] * seed[j]. Checks the value
  * references and seeds first (logging as function F), then answers from the Jacobian of
