@@ -24,6 +24,7 @@ import shutil
 import signal
 import threading
 import time
+import uuid
 from pathlib import Path
 
 from ..progress import Progress
@@ -146,8 +147,14 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path | None = None, *, scheduler: 
             from distributed import as_completed
 
             tasks = _tasks(spec, todo)
+            # a key is unique to this call: the futures an interrupted call cancelled are
+            # forgotten by the scheduler only later, and a resumed call (or a second sweep of
+            # the same spec on a shared cluster) that reused their keys would get them
+            # cancelled too, or share another client's tasks
+            call = uuid.uuid4().hex[:12]
             futures = client.map(run_task, tasks, pure=False,
-                                 key=[f"cosim-run-{spec.digest}-{t['run_id']}" for t in tasks])
+                                 key=[f"cosim-run-{spec.digest}-{call}-{t['run_id']}"
+                                      for t in tasks])
             by_key = {f.key: t for f, t in zip(futures, tasks)}
             t0 = time.perf_counter()
             for fut in as_completed(futures):

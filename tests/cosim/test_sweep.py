@@ -146,6 +146,28 @@ def test_same_seed_same_table_and_resume(tmp_path, client):
     assert resumed == a
 
 
+def test_an_interrupted_sweep_leaves_other_calls_alone(tmp_path, client):
+    """Two calls of one spec on one cluster are independent: interrupting one cancels only
+    its own runs (CI once saw a resumed sweep get the interrupted call's cancellations,
+    because both used the same Dask keys)."""
+    spec = _spec(tmp_path, MC)
+    inner = []
+
+    def interrupt_another_call(row):
+        if not inner:  # while this call still has runs pending, another one starts and
+            inner.append(row)  # is interrupted after its first row
+            with pytest.raises(SweepInterrupted):
+                run_sweep(spec, tmp_path / "inner", client=client, quiet=True,
+                          on_row=lambda r: (_ for _ in ()).throw(KeyboardInterrupt))
+
+    outer = _rows(run_sweep(spec, tmp_path / "outer", client=client, quiet=True,
+                            on_row=interrupt_another_call))
+    assert inner and len(outer) == 6
+    assert sorted(r["run_id"] for r in outer) == sorted(
+        r.run_id for r in spec.expand())
+    assert all(r["status"] == "ok" for r in outer)
+
+
 def test_killed_worker_sweep_finishes(tmp_path, client):
     # 10 runs of 3 s: each worker has runs queued, so the kill lands in the middle of one
     spec = _spec(tmp_path, MC.replace("runs = 6", "runs = 10").replace("stop_time = 1.0",
