@@ -91,7 +91,8 @@ def _parser() -> argparse.ArgumentParser:
     e = sub.add_parser("export", help="write a scenario as one fused FMU or as an SSP 1.0 package")
     e.add_argument("scenario", help="scenario name (see `cosim list`) or TOML file")
     eo = e.add_mutually_exclusive_group(required=True)
-    eo.add_argument("--fmu", metavar="OUT.fmu", help="fuse the components into one FMI 2.0 CS FMU")
+    eo.add_argument("--fmu", metavar="OUT.fmu", help="fuse the components into one Co-Simulation "
+                    "FMU (FMI 2.0, or 3.0 with --fmi 3)")
     eo.add_argument("--ssp", metavar="OUT.ssp", help="write an SSP 1.0 package (FMUs, .ssd, .ssv)")
     e.add_argument("--only", metavar="A,B,...", default=None,
                    help="--fmu: the components to fuse (default: all)")
@@ -101,6 +102,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="--ssp --fuse: instance name of the fused component (default: controller)")
     e.add_argument("--fmu-dir", default=None, help="FMU folder (default: the scenario's "
                    "fmu_dir; build/fmus is built if missing)")
+    e.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=2,
+                   help="--fmu: FMI version of the fused FMU, 2 (default) or 3 (FMI 3.0 "
+                   "Co-Simulation; built from the same FMI 2.0 components)")
     e.add_argument("--quiet", action="store_true", help="no progress output")
 
     # --- cosim sweep (issue 9): parameter sweeps and variant comparisons on Dask

@@ -403,6 +403,12 @@ def export(args) -> int:
     if args.ssp and args.only:
         print("cosim export: --only goes with --fmu; with --ssp use --fuse", file=sys.stderr)
         return 2
+    if args.ssp and args.fmi_version != 2:
+        print("cosim export: --ssp writes SSP 1.0, whose packages reference FMI 2.0 FMUs "
+              "(no importer here runs SSP with FMI 3.0; libcosim has no FMI 3 support); "
+              "drop --fmi 3, or export a fused FMI 3.0 FMU with --fmu OUT.fmu --fmi 3",
+              file=sys.stderr)
+        return 2
     fmu_dir, rc = _prepare(args.scenario, args.fmu_dir, args.quiet, "cosim export")
     if rc is not None:
         return rc
@@ -410,11 +416,13 @@ def export(args) -> int:
         resolved = resolve(load_scenario(args.scenario), fmu_dir=fmu_dir)
         fmi3 = [f"{n} ({resolved.fmu_paths[n]})" for n, m in resolved.models.items()
                 if m.md.fmiVersion != "2.0"]
-        if fmi3:  # the fused FMU and the SSP's connectors are FMI 2.0 (scalar variables)
+        if fmi3:  # the fused FMU (either version) and the SSP are built from FMI 2.0 FMUs
             raise ExportError("the export is built from FMI 2.0 FMUs; FMI 3.0: "
-                              f"{', '.join(fmi3)} (export from the FMI 2.0 builds, build/fmus)")
+                              f"{', '.join(fmi3)} (export from the FMI 2.0 builds, build/fmus; "
+                              "--fmi 3 makes the fused FMU FMI 3.0)")
         if args.fmu:
-            out = build_fused(resolved, Path(args.fmu), only=names(args.only))
+            out = build_fused(resolved, Path(args.fmu), only=names(args.only),
+                              fmi_version=args.fmi_version)
         else:
             out = build_ssp(resolved, Path(args.ssp), fuse=names(args.fuse), fused_name=args.name)
     except (ScenarioError, ExportError) as e:

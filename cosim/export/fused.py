@@ -44,12 +44,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
-from fmu_build.codegen import (RUNTIME_DIR, RUNTIME_HEADERS, RUNTIME_SOURCES, _c_double,
-                               _c_string, _cmakelists, variables_c)
+from fmu_build.codegen import (FMI_VERSIONS, RUNTIME_DIR, RUNTIME_HEADERS, RUNTIME_SOURCES,
+                               _c_double, _c_string, _cmakelists, runtime_files, variables_c)
 from fmu_build.compile import compile_shared_library, find_compiler
 from fmu_build.errors import BuildError
-from fmu_build.fmu import _platform
+from fmu_build.fmu import _platform, _platform_fmi3
 from fmu_build.model_description import _scalar, _source_files_xml, _unit_attr, _xml_document
+from fmu_build.model_description3 import build_description, fmi3_model_description, fmi3_variables_c
 
 from ..graph import schedule
 from ..resolve import ResolvedScenario
@@ -516,8 +517,9 @@ def identifier(path: Path) -> str:
     return ident if re.match(r"[A-Za-z_]", ident) else "_" + ident
 
 
-def _check_fmi2_symbols(obj: Path) -> None:
-    """fmi2.c may call only runtime functions the composite layer knows about."""
+def _check_api_symbols(obj: Path, layer: str) -> None:
+    """The API layer (fmi2.c or fmi3.c) may call only runtime functions the composite layer
+    knows about."""
     try:
         r = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True)
     except (OSError, subprocess.CalledProcessError):
@@ -526,27 +528,58 @@ def _check_fmi2_symbols(obj: Path) -> None:
     rt = {u for u in used if u.startswith("rt_")}
     unknown = sorted(rt - GENERIC_RT_SYMBOLS)
     if unknown:
-        raise BuildError(f"fmi2.c calls {', '.join(unknown)}, which the composite layer "
+        raise BuildError(f"{layer} calls {', '.join(unknown)}, which the composite layer "
                          "(fmu_build/runtime/composite.c, composite_rename.h) does not "
                          "implement; a fused FMU would call it on the composite instance")
 
 
+def _api_layer(fmi_version: int, members: list[Member]) -> tuple[dict[str, bytes], str, bytes]:
+    """The runtime files of the fused FMU's FMI version (its API layer last), and the name and
+    text of the C file that compiles the API layer over the composite layer. FMI 2: the
+    components' shipped runtime as it is. FMI 3: their shipped core (runtime.c, runtime.h,
+    model.h) with fmi3.c and its headers from this checkout's fmu_build/runtime, which must be
+    the runtime the components were built with (fmi3.c is compiled against that core; the
+    components' FMI 2 builds do not ship it)."""
+    runtime = members[0].runtime
+    sources, headers = runtime_files(fmi_version)
+    layer = next(n for n in sources if n != "runtime.c")  # fmi2.c | fmi3.c
+    if fmi_version == 2:
+        files = {n: b for n, b in runtime.items() if n != layer}
+        files[layer] = runtime[layer]
+    else:
+        core = ("runtime.c", "runtime.h", "model.h")
+        stale = [n for n in core if runtime.get(n) != (RUNTIME_DIR / n).read_bytes()]
+        if stale:
+            raise ExportError(f"{members[0].path.name} was built with another runtime than "
+                              f"this checkout's ({', '.join(stale)} differ), and the FMI 3 API "
+                              "layer fmi3.c is compiled against this one; rebuild the FMUs "
+                              "with `cosim build`")
+        files = {n: runtime[n] for n in core}
+        files.update({n: (RUNTIME_DIR / n).read_bytes() for n in headers if n not in files})
+        files[layer] = (RUNTIME_DIR / layer).read_bytes()
+    text = (f"/* {layer} of the runtime over the composite layer (see composite_rename.h). */\n"
+            f"#include \"composite_rename.h\"\n#include \"{layer}\"\n").encode()
+    return files, f"fused_{layer}", text
+
+
 def build_fused(resolved: ResolvedScenario, out: Path, *, only: list[str] | None = None,
-                opt_level: str = "-O2") -> Path:
-    """Write the fused FMU to ``out`` (temporary name, then rename) and return ``out``."""
+                opt_level: str = "-O2", fmi_version: int = 2) -> Path:
+    """Write the fused FMU (FMI ``fmi_version``: 2 or 3) to ``out`` (temporary name, then
+    rename) and return ``out``. Both versions are compiled from the same sources and model
+    table; FMI 3 differs in the API layer (fmi3.c) and in the modelDescription.xml, rendered
+    from the FMI 2 one by :func:`fmu_build.model_description3.fmi3_model_description`."""
+    if fmi_version not in FMI_VERSIONS:
+        raise ExportError(f"FMI version {fmi_version!r} is not supported; use one of "
+                          f"{', '.join(map(str, FMI_VERSIONS))}")
     out = check_output(Path(out), "modelDescription.xml", "FMU")
     members = read_members(resolved, only)
     fu = plan_fusion(resolved, members)
     ident = identifier(out)
-    runtime = members[0].runtime
-    files: dict[str, bytes] = {n: b for n, b in runtime.items() if n != "fmi2.c"}
-    files["fmi2.c"] = runtime["fmi2.c"]
+    files, api_c, api_text = _api_layer(fmi_version, members)
     for n in COMPOSITE_FILES:
         files[n] = (RUNTIME_DIR / n).read_bytes()
-    files["fused_fmi2.c"] = (b"/* fmi2.c of the runtime over the composite layer (see "
-                             b"composite_rename.h). */\n#include \"composite_rename.h\"\n"
-                             b"#include \"fmi2.c\"\n")
-    c_files = ["runtime.c", "fused_fmi2.c", "composite.c", "fused_model.c"]
+    files[api_c] = api_text
+    c_files = ["runtime.c", api_c, "composite.c", "fused_model.c"]
     seen = set()
     for m in members:
         if m.ident in seen:
@@ -571,6 +604,10 @@ def build_fused(resolved: ResolvedScenario, out: Path, *, only: list[str] | None
             + m.sources["model.c"]
         c_files.append(info)
     xml = model_description(resolved, fu, ident, c_files)
+    if fmi_version == 3:  # the same variables, value references and structure in FMI 3.0
+        files["fmi3_variables.h"] = fmi3_variables_c(xml).encode()
+        files["buildDescription.xml"] = build_description(ident, c_files).encode()
+        xml = fmi3_model_description(xml)
     model_c = fused_model_c(fu, ident, resolved)
     h = hashlib.sha256()
     for n in sorted(files):
@@ -581,7 +618,7 @@ def build_fused(resolved: ResolvedScenario, out: Path, *, only: list[str] | None
     guid = "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
     files["fused_model.c"] = model_c.replace("@GUID@", guid).encode()
     xml = xml.replace("@GUID@", guid)
-    files["CMakeLists.txt"] = _cmakelists(ident, c_files).encode()
+    files["CMakeLists.txt"] = _cmakelists(ident, c_files, fmi_version).encode()
     cc = find_compiler()
     with tempfile.TemporaryDirectory(prefix=".fused-", dir=out.parent) as tmp:
         tmp = Path(tmp)
@@ -591,12 +628,12 @@ def build_fused(resolved: ResolvedScenario, out: Path, *, only: list[str] | None
             (src / n).write_bytes(b)
         so = tmp / f"{ident}.so"
         compile_shared_library(cc, src, c_files, so, opt_level)
-        _check_fmi2_symbols(tmp / "fused_fmi2.c.o")
+        _check_api_symbols(tmp / f"{api_c}.o", api_c[len("fused_"):])
+        platform = _platform() if fmi_version == 2 else _platform_fmi3()
         zmembers = {"modelDescription.xml": xml.encode(),
-                    f"binaries/{_platform()}/{ident}.so": so.read_bytes()}
+                    f"binaries/{platform}/{ident}.so": so.read_bytes()}
         zmembers.update({f"sources/{n}": b for n, b in files.items()})
         for m in members:
             zmembers.update({f"resources/{m.name}/{n}": b for n, b in m.resources.items()})
         atomic_zip(out, zmembers)
     return out
-
