@@ -58,3 +58,15 @@ def master_gs(resolved):
     from cosim.master import simulate
 
     return simulate(resolved)
+
+
+@pytest.fixture(scope="session")
+def fused_loop3(resolved, export_dir) -> Path:
+    """The whole loop as an FMI 3.0 fused FMU (cosim export --fmu --fmi 3)."""
+    return build_fused(resolved, export_dir / "loop3.fmu", fmi_version=3)
+
+
+@pytest.fixture(scope="session")
+def fused_controller3(resolved, export_dir) -> Path:
+    """sensors, swingup, cascade, supervisor in one FMI 3.0 FMU."""
+    return build_fused(resolved, export_dir / "controller3.fmu", only=CONTROLLERS, fmi_version=3)
