@@ -1,5 +1,5 @@
-"""``cosim export SCENARIO --fmu OUT.fmu [--only a,b,c]``: components of a scenario fused into
-one FMI 2.0 Co-Simulation FMU.
+"""``cosim export SCENARIO --fmu OUT.fmu [--only a,b,c] [--fmi 3]``: components of a scenario
+fused into one FMI 2.0 (or 3.0) Co-Simulation FMU.
 
 Every FMU of this project ships its sources: the CasADi-generated C, the table ``model.c``
 (``rt_model_info``) and the generic runtime (``runtime.c`` core, ``fmi2.c`` API layer). A
@@ -16,6 +16,13 @@ fused FMU is compiled from exactly those files:
 - ``fmi2.c`` unchanged, compiled through ``fused_fmi2.c`` with the renames of
   ``composite_rename.h``, so the fused FMU has the same FMI state machine, argument checks,
   logging and FMU-state serialization as every other FMU of the project.
+
+FMI 3.0 (``fmi_version=3``, docs/fmi3.md) is the same build with another API layer:
+``fmi3.c`` from fmu_build/runtime through ``fused_fmi3.c`` and the same renames (the
+components' FMI 2.0 builds do not ship it, so their core must be this checkout's), and the
+FMI 2 modelDescription re-rendered by :mod:`fmu_build.model_description3` (which also writes
+``fmi3_variables.h`` and ``buildDescription.xml``). Its variables stay prefixed scalars with
+the FMI 2 value references: the two fused FMUs have the same variables one for one.
 
 The fused step makes the same core calls with the same values as the master does through
 the separate FMUs, compiled by the same compiler with the same flags: the trajectories are
@@ -58,8 +65,9 @@ from .common import EXPORT_TOOL, ExportError, atomic_zip, check_output
 
 OUR_TOOL = "sip-cosim fmu_build"
 COMPOSITE_FILES = ["composite.c", "composite.h", "composite_rename.h"]
-# runtime.h functions fmi2.c may call on the composite instance unchanged; everything else
-# it calls must be renamed to the composite layer (composite_rename.h)
+# runtime.h functions the API layer (fmi2.c or fmi3.c) may call on the composite instance
+# unchanged; everything else it calls must be renamed to the composite layer
+# (composite_rename.h)
 GENERIC_RT_SYMBOLS = {"rt_log", "rt_mode_name", "rt_classify", "rt_var_name", "rt_n_vr",
                       "rt_var_type", "rt_type_name", "rt_find_kind", "rt_kind_var_name",
                       "rt_n_der", "rt_category_names", "rt_invalidate", "rt_state_size",
