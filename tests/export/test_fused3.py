@@ -187,11 +187,10 @@ def test_cli_fmi_version_and_ssp_with_fmi3_are_clear_errors(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.slow
 def test_fmi3_fused_loop_equals_the_master_on_the_fmi3_fmus(fused_loop3, master_gs, tmp_path,
                                                             capsys):
-    """The master on the separate FMI 3.0 FMUs (build/fmus3) over the whole 10 s, and the CLI's
-    message when the components given are FMI 3.0 builds."""
+    """The master on the separate FMI 3.0 FMUs (build/fmus3, which tests/fmi3 builds too) over
+    the whole 10 s, and the CLI's message when the components given are FMI 3.0 builds."""
     from cosim.cli import main
     from cosim.scenario import load_scenario
     from fmu_catalog.build import build_all
