@@ -558,8 +558,9 @@ def _api_layer(fmi_version: int, members: list[Member]) -> tuple[dict[str, bytes
         core = ("runtime.c", "runtime.h", "model.h")
         stale = [n for n in core if runtime.get(n) != (RUNTIME_DIR / n).read_bytes()]
         if stale:
+            verb = "differs" if len(stale) == 1 else "differ"
             raise ExportError(f"{members[0].path.name} was built with another runtime than "
-                              f"this checkout's ({', '.join(stale)} differ), and the FMI 3 API "
+                              f"this checkout's ({', '.join(stale)} {verb}), and the FMI 3 API "
                               "layer fmi3.c is compiled against this one; rebuild the FMUs "
                               "with `cosim build`")
         files = {n: runtime[n] for n in core}

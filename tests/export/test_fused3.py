@@ -171,6 +171,37 @@ def test_fmi3_fused_fmu_wrong_calls_give_fmi3error_with_a_message(fused_loop3):
     assert "the fused step Ts = 0.001 s is not a multiple of swingup.Ts = 0.003 s" in log.text()
 
 
+def test_cli_writes_the_fmi3_fused_fmu(tmp_path, capsys):
+    from cosim.cli import main
+
+    out = tmp_path / "sensing.fmu"
+    assert main(["export", SCENARIO, "--fmu", str(out), "--only", "sensors", "--fmi", "3"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    md = read_model_description(str(out))
+    assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "sensing"
+    assert sorted(read_model(out).inputs) == sorted(f"sensors.{b}[{i}]" for b in ("q", "qd")
+                                                    for i in range(1, 10))
+
+
+def test_bad_fmi_version_and_a_stale_runtime_are_refused(resolved, tmp_path, monkeypatch):
+    import shutil
+
+    from cosim.export import ExportError
+    from cosim.export import fused
+
+    with pytest.raises(ExportError, match="FMI version 4 is not supported; use one of 2, 3"):
+        fused.build_fused(resolved, tmp_path / "x.fmu", fmi_version=4)
+    # fmi3.c comes from the checkout: components built with another core are refused
+    runtime = tmp_path / "runtime"
+    shutil.copytree(fused.RUNTIME_DIR, runtime)
+    (runtime / "runtime.h").write_text((runtime / "runtime.h").read_text() + "/* changed */\n")
+    monkeypatch.setattr(fused, "RUNTIME_DIR", runtime)
+    with pytest.raises(ExportError, match=r"SphericalPendulumRobot.fmu was built with another "
+                       r"runtime than this checkout's \(runtime.h differs\), and the FMI 3 API layer.*`cosim build`"):
+        fused.build_fused(resolved, tmp_path / "x.fmu", fmi_version=3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runtime"]  # nothing written
+
+
 def test_cli_fmi_version_and_ssp_with_fmi3_are_clear_errors(tmp_path, capsys):
     from cosim.cli import main
 
