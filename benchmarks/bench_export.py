@@ -9,10 +9,14 @@ recorded variables, best of ``--repeat`` alternating runs:
   ``cosim export SCENARIO --fmu`` makes of all components (one fmi2GetReal of the recorded
   variables and one fmi2DoStep per step; the exchange runs inside the FMU);
 - ``ratio``: fused / separate real-time factor (goal: at least 1.3);
+- ``fused3_us_per_step`` / ``fused3_real_time_factor`` / ``ratio_fmi3``: the same for the
+  FMI 3.0 fused FMU (``--fmu --fmi 3``: fmi3GetFloat64 and fmi3DoStep), and
+  ``fmi3_over_fmi2``: its real-time factor over the FMI 2.0 fused FMU's;
 - ``fmpy_fused_real_time_factor``: the fused FMU in ``fmpy.simulate_fmu`` (fmpy's Python
   CS loop, for scale: what a Python importer gets);
-- ``bit_identical``: whether the two master runs recorded exactly the same numbers;
-- ``fused_build_seconds``: generating and compiling the fused FMU.
+- ``bit_identical``: whether the master runs (separate, fused FMI 2, fused FMI 3) recorded
+  exactly the same numbers;
+- ``fused_build_seconds``: generating and compiling the fused FMU (FMI 2).
 
 Usage: ``python benchmarks/bench_export.py [--scenario thesis-stabilization]
 [--fmu-dir build/fmus] [--repeat 5]``
@@ -48,25 +52,32 @@ def main() -> None:
         t0 = time.perf_counter()
         fmu = build_fused(resolved, Path(tmp) / "fused.fmu")
         build_s = time.perf_counter() - t0
+        fmu3 = build_fused(resolved, Path(tmp) / "fused3.fmu", fmi_version=3)
         rec = [(("fused", f"{f}.{v}"), k) for (f, v), k in s.record]
-        alone = dataclasses.replace(s, fmus={"fused": FmuSpec("fused", str(fmu))},
-                                    connections=[], record=rec, metrics={})
-        r_fused = resolve(alone)
+
+        def alone(path):
+            return resolve(dataclasses.replace(s, fmus={"fused": FmuSpec("fused", str(path))},
+                                               connections=[], record=rec, metrics={}))
+
+        r_fused, r_fused3 = alone(fmu), alone(fmu3)
         # the same recorded variables in both runs (no metric signals)
         r_sep = dataclasses.replace(resolved, scenario=dataclasses.replace(s, metrics={}))
-        sep, fus = [], []
+        sep, fus, fus3 = [], [], []
         for _ in range(a.repeat):
             res_s = Master(r_sep).run()
             sep.append(res_s.loop_seconds / res_s.steps)
             res_f = Master(r_fused).run()
             fus.append(res_f.loop_seconds / res_f.steps)
-        same = all(np.array_equal(res_f.get("fused." + n), res_s.get(n)) for n in res_s.names)
+            res_f3 = Master(r_fused3).run()
+            fus3.append(res_f3.loop_seconds / res_f3.steps)
+        same = all(np.array_equal(r.get("fused." + n), res_s.get(n))
+                   for r in (res_f, res_f3) for n in res_s.names)
         t0 = time.perf_counter()
         simulate_fmu(str(fmu), stop_time=s.stop_time, step_size=s.step_size,
                      output_interval=s.step_size, output=[n for n in res_s.names])
         fmpy_s = time.perf_counter() - t0
     h = s.step_size
-    us_s, us_f = 1e6 * min(sep), 1e6 * min(fus)
+    us_s, us_f, us_f3 = 1e6 * min(sep), 1e6 * min(fus), 1e6 * min(fus3)
     out = {
         "scenario": s.name,
         "steps": res_s.steps,
@@ -77,6 +88,10 @@ def main() -> None:
         "separate_real_time_factor": round(h * 1e6 / us_s, 1),
         "fused_real_time_factor": round(h * 1e6 / us_f, 1),
         "ratio": round(us_s / us_f, 3),
+        "fused3_us_per_step": round(us_f3, 3),
+        "fused3_real_time_factor": round(h * 1e6 / us_f3, 1),
+        "ratio_fmi3": round(us_s / us_f3, 3),
+        "fmi3_over_fmi2": round(us_f / us_f3, 3),
         "fmpy_fused_real_time_factor": round((s.stop_time - s.start_time) / fmpy_s, 1),
         "bit_identical": bool(same),
         "fused_build_seconds": round(build_s, 2),
