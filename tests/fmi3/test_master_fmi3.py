@@ -197,8 +197,8 @@ def test_shipped_scenarios_on_fmi3_equal_fmi2_full_length(fmu2, fmu3, name):
 
 
 def test_export_refuses_fmi3_fmus_with_a_clear_error(dirs, tmp_path, capsys):
-    """The fused FMU and the SSP package are FMI 2.0: exporting from build/fmus3 is refused
-    before anything is written."""
+    """Both exports are built from FMI 2.0 FMUs (the fused FMU itself can be FMI 3.0, with
+    --fmi 3): exporting from build/fmus3 is refused before anything is written."""
     from cosim.cli import _parser
     from cosim.commands import export
 
