@@ -30,13 +30,34 @@ def _series(path, stop=STOP, **kw) -> np.ndarray:
 def test_fmi3_fused_fmu_passes_fmpy_and_cosim_validation(fused_loop3, fused_controller3):
     from fmpy.validation import validate_fmu as fmpy_validate
 
+    from fmu_build.fmu import _platform_fmi3  # FMI 3 platform tuple, e.g. x86_64-linux
     from fmu_build.validate import validate_fmu  # `cosim validate`
 
+    import zipfile
+    from pathlib import Path
+
+    import fmpy
+    from lxml import etree
+
+    # fmpy does not check sources/buildDescription.xml: its FMI 3 schema does
+    xsd = Path(fmpy.__file__).parent / "schema" / "fmi3" / "fmi3BuildDescription.xsd"
+    schema = etree.XMLSchema(etree.parse(str(xsd)))
     for f in (fused_loop3, fused_controller3):
         assert fmpy_validate(str(f)) == []
         assert validate_fmu(f) == []
         md = read_model_description(str(f))
         assert md.fmiVersion == "3.0" and md.coSimulation and not md.modelExchange
+        with zipfile.ZipFile(f) as zf:
+            names = set(zf.namelist())
+            build = etree.fromstring(zf.read("sources/buildDescription.xml"))
+        assert schema.validate(build), schema.error_log
+        # it lists every C file to compile: one runtime core under fmi3.c, no fmi2.c
+        listed = {e.get("name") for e in build.iter("SourceFile")}
+        assert {"runtime.c", "fused_fmi3.c", "composite.c", "fused_model.c"} <= listed
+        assert {n for n in names if n.startswith("sources/") and n.endswith(".c")} == \
+            {f"sources/{n}" for n in listed} | {"sources/fmi3.c"}  # fmi3.c via fused_fmi3.c
+        assert not any("fmi2" in n for n in names)
+        assert f"binaries/{_platform_fmi3()}/{md.coSimulation.modelIdentifier}.so" in names
 
 
 def test_fmi3_fused_fmu_has_the_fmi2_variables_one_for_one(fused_loop3, fused_loop):
