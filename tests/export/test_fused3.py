@@ -118,7 +118,8 @@ def test_fmi3_fused_fmus_in_the_master_equal_cosim_run(fused_loop3, fused_contro
 
 def test_fmi3_fused_fmu_state_round_trip_is_bit_for_bit(fused_loop3, master_gs):
     """Saved at 0.3 s, serialized, and restored into the same instance and into a fresh one:
-    both continuations to 0.4 s equal the first bit for bit, and the master's run."""
+    both continuations to 0.4 s equal the first bit for bit, and the master's run; so does a
+    run after fmi3Reset."""
     md = read_model_description(str(fused_loop3))
     outs = [v.valueReference for v in md.modelVariables
             if v.causality == "output" and v.type == "Float64"]
@@ -149,6 +150,11 @@ def test_fmi3_fused_fmu_state_round_trip_is_bit_for_bit(fused_loop3, master_gs):
     fresh = run(other, 300, 400)
     assert np.array_equal(first, again) and np.array_equal(first, fresh) and np.ptp(first) > 0
     assert other.getFloat64([vr["plant.q[8]"]]) == [master_gs.get("plant.q[8]")[400]]
+    # fmi3Reset starts the composite and every component over: the same 0.4 s again
+    fmu.reset()
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    assert np.array_equal(run(fmu, 0, 400)[300:], first)
     for f in (fmu, other):
         f.terminate()
         f.freeInstance()
