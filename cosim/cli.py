@@ -57,8 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
     b.add_argument("--quiet", action="store_true", help="no progress output")
     b.add_argument("--from", dest="source", choices=["python", "modelica"], default="python",
-                   help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plant "
-                   "SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
+                   help="python: every FMU of fmu_catalog (sip_plants, pyfmu_controllers; default); "
+                   "modelica: the plant SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
     b.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=2,
                    help="FMI version of the FMUs: 2 (default, into build/fmus) or 3 (FMI 3.0, "
                    "same runtime core, into build/fmus3)")

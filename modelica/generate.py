@@ -13,7 +13,7 @@ Why generated scalar equations: pymoca 0.12 (the translator that checks the pack
 the index of indexed references in component modifiers, ignores record modifiers, cannot call
 Modelica functions and fails on matrix literals, 3-D arrays, cross() and '/' with CasADi 3.8
 (see modelica/README.md). Scalar equations over named vectors are plain Modelica that every tool
-reads and pymoca translates exactly. ``tests/modelica/test_generated.py`` checks that the
+reads and pymoca translates exactly. ``tests/modelica/test_package.py`` checks that the
 checked-in files equal this script's output.
 """
 

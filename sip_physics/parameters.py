@@ -27,7 +27,7 @@ INERTIA_ORDER = ("xx", "yy", "zz", "xy", "xz", "yz")
 
 # Fixed transform from DH frame k (Table 2.2) to URDF link frame k, k = 1..6: a rotation about
 # x (deg) and the URDF origin in DH-frame-k coordinates. DH frame 0 is the URDF base raised by
-# 0.3105 m; q_urdf = q_dh on every joint (verified in tests/model/test_urdf_mapping.py).
+# 0.3105 m; q_urdf = q_dh on every joint (verified in tests/model/test_parameters.py).
 URDF_TO_DH = {
     1: (-90.0, (0.0, -0.2085, 0.0)),
     2: (0.0, (0.0, 0.0, 0.0)),
