@@ -2,7 +2,7 @@
 
 Robot links 1-6: joint origins, axes and inertials exactly as in the public URDF (URDF link
 frames, not our DH frames). Links 7-9: thesis Table A.2 placed with Pinocchio's own SE3
-algebra following Tables 2.2/2.3. Nothing here uses fmu_build's kinematics or matrices.
+algebra following Tables 2.2/2.3. Nothing here uses sip_physics's kinematics or matrices.
 """
 
 from __future__ import annotations
