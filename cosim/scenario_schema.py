@@ -503,7 +503,10 @@ def _apply_scenario(data: dict, source: str, L: _Layers, chain: tuple[str, ...])
         times["stop_time"] = (c.number(data["stop_time"], "stop_time", expected="a positive "
                                        "number of seconds, e.g. stop_time = 10.0"), source)
     if "stop_time" not in times:
-        raise c.err("stop_time", "missing", "a positive number of seconds, e.g. stop_time = 10.0")
+        where = _key_inside_a_table(data, "stop_time")
+        raise c.err("stop_time", "missing", "a positive number of seconds, e.g. stop_time = 10.0",
+                    f"stop_time is written inside {where}: in TOML a key belongs to the table "
+                    "above it unless written before the first [table] header" if where else None)
     (start, _), (stop, stop_file) = times["start_time"], times["stop_time"]
     if stop <= start:
         raise c.err("stop_time", f"{stop} is not after start_time = {start}"
@@ -527,6 +530,25 @@ def _apply_scenario(data: dict, source: str, L: _Layers, chain: tuple[str, ...])
     _limits(c, data, L, "scenario")
     L.layers.append(source)
     return c, times
+
+
+def _key_inside_a_table(data: dict, key: str, prefix: str = "") -> str | None:
+    """Where ``key`` sits below the top level (``fmus.supervisor``, ``connections[2]``): a
+    top-level key written after a [table] header, which TOML puts into that table."""
+    for k, v in data.items():
+        if isinstance(v, dict):
+            tables = [(f"{prefix}{k}", v)]
+        elif isinstance(v, list):  # an array of tables, [[connections]]
+            tables = [(f"{prefix}{k}[{i}]", t) for i, t in enumerate(v, start=1) if isinstance(t, dict)]
+        else:
+            continue
+        for name, t in tables:
+            if key in t:
+                return name
+            found = _key_inside_a_table(t, key, name + ".")
+            if found:
+                return found
+    return None
 
 
 def _settings(c: _Checker, data: dict, L: _Layers) -> None:

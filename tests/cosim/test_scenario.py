@@ -87,6 +87,19 @@ def test_top_level_key_after_a_table_gets_the_toml_hint(scenario_file):
     assert "top-level key" in e.hint
 
 
+def test_stop_time_after_a_table_is_missing_with_the_toml_hint(scenario_file):
+    # the most common case of the TOML rule: stop_time below the first header is no top-level
+    # key, so it is "missing"; the message says where it went (a table, an array of tables)
+    hint = ("stop_time is written inside {}: in TOML a key belongs to the table above it "
+            "unless written before the first [table] header")
+    moved = GOOD.replace("stop_time = 1.0\n", "")
+    e = error_of(scenario_file, moved.replace("[fmus.ctrl]\n", "[fmus.ctrl]\nstop_time = 1.0\n"),
+                 resolve_too=False)
+    assert (e.key, e.message, e.hint) == ("stop_time", "missing", hint.format("fmus.ctrl"))
+    e = error_of(scenario_file, moved + "stop_time = 1.0\n", resolve_too=False)
+    assert e.hint == hint.format("connections[2]")
+
+
 def test_bad_coupling_suggests(scenario_file):
     e = error_of(scenario_file, 'coupling = "jacobian"\n' + GOOD, resolve_too=False)
     assert e.key == "coupling" and '"gauss-seidel", "jacobi"' in e.expected
