@@ -567,22 +567,26 @@ def load_spec(path: str | Path) -> SweepSpec:
         if vname in [v.name for v in variants]:
             raise c.err(key + ".name", f"{vname!r} is used twice", "a unique variant name")
         vbase = _resolve_base(c, rv["base"], key + ".base", p.parent) if "base" in rv else base
-        params = rv.get("parameters", {})
+        own = rv.get("parameters", {})
         files = rv.get("files", {})
         common = data.get("set", {})
         if not isinstance(common, dict):
             raise c.err("set", _show(common), TOP_KEYS["set"])
-        if isinstance(params, dict):
-            params = {**common, **params}
-        for k2, tab in (("parameters", params), ("files", files)):
+        for k2, tab in (("parameters", own), ("files", files)):
             if not isinstance(tab, dict):
                 raise c.err(f"{key}.{k2}", _show(tab), VARIANT_KEYS[k2])
         for fmu, f in files.items():
             if not isinstance(f, str):
                 raise c.err(f'{key}.files.{fmu}', _show(f), "an FMU file name")
+        # [set] under the variant's own parameters; each value's errors name the key it comes from
+        common = {ref: v for ref, v in common.items() if ref not in own}
+        params = {**common, **own}
+        param_key = {ref: f'set."{ref}"' if ref in common else f'{key}.parameters."{ref}"'
+                     for ref in params}
         vstop = rv.get("stop_time", stop)
         try:
-            sc = apply_overrides(vbase, params, files, stop_time=vstop, source_key=key)
+            sc = apply_overrides(vbase, common, source_key="set")
+            sc = apply_overrides(sc, own, files, stop_time=vstop, source_key=key)
         except ScenarioError as e:
             raise c.err(e.key, e.message, e.expected, e.hint) from None
         n = (sc.stop_time - sc.start_time) / sc.step_size
@@ -593,14 +597,14 @@ def load_spec(path: str | Path) -> SweepSpec:
         try:
             res = resolve(sc, fmu_dir=fmu_dir)
         except ScenarioError as e:  # an override the FMU rejects: name the spec key
-            k3 = e.key if e.key.startswith(key) else f"{key} ({e.key})"
+            k3 = e.key if e.key.startswith((key, "set")) else f"{key} ({e.key})"
             raise c.err(k3, e.message, e.expected, e.hint) from None
         for ref, val in params.items():
-            fmu, names, variables = _param_ref(c, ref, f'{key}.parameters."{ref}"', res, real_only=False)
+            fmu, names, variables = _param_ref(c, ref, param_key[ref], res, real_only=False)
             vals = val if isinstance(val, list) else [val]
             for var, v in zip(variables, vals):
                 if var.type == "Real":  # Booleans and Integers: resolve checked type and range
-                    check_physical(c, f'{key}.parameters."{ref}"', fmu, var, float(v), float(v))
+                    check_physical(c, param_key[ref], fmu, var, float(v), float(v))
         variants.append(Variant(vname, str(rv.get("description", "")), sc, key, params, files))
         resolved[vname] = res
 

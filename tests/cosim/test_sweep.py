@@ -305,6 +305,28 @@ def test_bad_variant_rejected(tmp_path):
         load_spec(p)
 
 
+def test_bad_set_value_names_the_set_key(tmp_path):
+    """A [set] value applies to every variant, but its error names [set], not variants[1]
+    (which need not exist in the file); a variant's own value still names the variant."""
+    p = tmp_path / "bad.toml"
+    with_set = GRID.replace("[parameters]", '[set]\n"sensors.velocity_filter" = 1.0\n[parameters]')
+    p.write_text(with_set)
+    with pytest.raises(SweepError) as ei:
+        load_spec(p)
+    assert ei.value.key == "set: sensors.velocity_filter"
+    assert str(ei.value) == (f"{p}: set: sensors.velocity_filter: 1.0 is a number; expected true "
+                             "or false (sensors.velocity_filter is Boolean)")
+    p.write_text(with_set.replace('"sensors.velocity_filter" = 1.0', '"plant.m[9]" = -1.0'))
+    with pytest.raises(SweepError, match="mass must be positive") as ei:
+        load_spec(p)
+    assert ei.value.key == 'set."plant.m[9]"'
+    p.write_text(with_set.replace('"sensors.velocity_filter" = 1.0', '"sensors.T1" = 0.01')
+                 .replace('"cascade.use_coriolis" = false', '"sensors.velocity_filter" = 1.0'))
+    with pytest.raises(SweepError) as ei:
+        load_spec(p)
+    assert ei.value.key == "variants[2]: sensors.velocity_filter"
+
+
 def test_shipped_specs_load():
     from cosim.sweep import shipped_specs
 
