@@ -21,7 +21,10 @@ and `tests/cli/test_docs.py` fail when this file and the FMUs disagree). Units a
 (`rad`, `rad/s`, `N.m`, `m`, ...); `start` is the default value (a list for an indexed row).
 Parameters are set in a scenario's `parameters = {{ ... }}`, inputs and outputs are connected
 in `[[connections]]` (see [scenarios.md](scenarios.md)); indexed rows such as `q[1..9]`
-can be written the same way there.
+can be written the same way there. These are the FMI 2.0 FMUs; the FMI 3.0 builds
+(`cosim build --fmi 3`, `build/fmus3`) have the same variables, with complete vector and
+matrix families as FMI 3 arrays (`q`, `com`), and scenarios use the names below for both
+([fmi3.md](fmi3.md)).
 
 | FMU | what it is | interfaces | variables |
 | --- | --- | --- | --- |
