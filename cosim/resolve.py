@@ -264,8 +264,8 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             except FmuArchiveError as e:  # already one line: damaged FMU <path>: ...
                 raise s.error(key, str(e)) from None
             except Exception as e:  # fmpy raises plain Exceptions for broken files
-                raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 Co-Simulation "
-                              "FMU", BUILD_HINT, file=spec.origin) from None
+                raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 or 3.0 "
+                              "Co-Simulation FMU", BUILD_HINT, file=spec.origin) from None
         info = cache[rp]
         if info.md.fmiVersion not in ("2.0", "3.0") or info.md.coSimulation is None:
             raise s.error(key, f"{p} is FMI {info.md.fmiVersion}"

@@ -153,6 +153,17 @@ def test_missing_fmu_file_hints_cosim_build(scenario_file, tmp_path):
     assert "`cosim build`" in e.hint and "fmu_dir" in e.expected
 
 
+def test_unreadable_fmu_expects_fmi_2_or_3(scenario_file, tmp_path):
+    import zipfile
+
+    bad = tmp_path / "Bad.fmu"  # a zip whose modelDescription.xml fmpy's schema check refuses
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("modelDescription.xml", '<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0"/>')
+    e = error_of(scenario_file, GOOD.replace('file = "Gain.fmu"', f'file = "{bad}"'))
+    assert e.key == "fmus.ctrl.file" and e.message.startswith(f"{bad} is not a readable FMU: ")
+    assert e.expected == "an FMI 2.0 or 3.0 Co-Simulation FMU"  # the master runs both
+
+
 def test_parameter_errors(scenario_file):
     e = error_of(scenario_file, GOOD.replace("x0 = 0.5", 'x0 = "half"'))
     assert e.key == 'fmus.plant.parameters."x0"'
