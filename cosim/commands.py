@@ -159,6 +159,13 @@ def compare(names: list[str], *, json_out: bool = False, fmu_dir: str | None = N
                 report("cosim compare", e, json_out)
                 return 2
             continue
+        if len(Path(n).parts) > 1 and Path(n).suffix != ".toml" and not Path(n).exists():
+            # a path that is neither a folder nor a scenario file: say both were looked for
+            report("cosim compare", ScenarioError(
+                n, "(file)", "no such results folder or scenario file",
+                "a results folder of cosim run, a scenario TOML file or the name of a shipped "
+                "scenario (cosim list)"), json_out)
+            return 2
         to_run.append(n)
     if to_run:  # the project's FMUs are checked once, in one report, for every scenario
         _, rc = _prepare(to_run, fmu_dir, quiet or json_out, "cosim compare", json_out)

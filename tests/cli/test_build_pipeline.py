@@ -272,6 +272,15 @@ def test_compare_builds_once_for_all_scenarios(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().out == "TABLE\n"
 
 
+def test_compare_of_a_missing_results_folder_says_what_was_looked_for(tmp_path, capsys):
+    missing = tmp_path / "results" / "thesis-stabilization-20261215-091500"
+    assert commands.compare(["thesis-swingup", str(missing)]) == 2
+    assert capsys.readouterr().err == (
+        f"cosim compare: {missing}: (file): no such results folder or scenario file; expected a "
+        "results folder of cosim run, a scenario TOML file or the name of a shipped scenario "
+        "(cosim list)\n")
+
+
 # ------------------------------------------------------------------ item 12: the input hashes
 
 
