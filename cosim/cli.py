@@ -83,7 +83,8 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate docs/fmu-variables.md from the built FMUs")
     dc.add_argument("--fmu-dir", default="build/fmus",
                     help="FMU folder (default: build/fmus, built first if anything changed)")
-    dc.add_argument("--out", default="docs/fmu-variables.md", help="the file to write")
+    dc.add_argument("--out", default="docs/fmu-variables.md",
+                    help="the file to write (default: docs/fmu-variables.md)")
     dc.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 if the file differs from what the FMUs say")
 
