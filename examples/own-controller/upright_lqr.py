@@ -6,7 +6,7 @@ x = [q; qd] (18 states), x_eq = [q_r^0 (3.22), pendulum upright, at rest], tau_e
 torque there and K from the weights (5.1) of the thesis's swing-up controller, designed on the
 zero-order-hold model (4.7) of the linearized rigid system (4.6). It has the interface of the
 cascade's slot (inputs q_meas[1..9], qd_meas[1..9], enable; outputs tau[1..7]) and is built
-by the project's own builder into a Co-Simulation FMU with a 1 ms sample time. K, q_eq and
+by the project's own builder into a Co-Simulation FMU with a 1 ms sample time. K, x_eq and
 tau_eq are FMU parameters, so a scenario can retune it without rebuilding.
 
 Run ``python examples/own-controller/upright_lqr.py`` to write UprightLQR.fmu beside this
