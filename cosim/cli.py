@@ -17,7 +17,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a scenario (default: thesis-stabilization), building missing FMUs")
+    r = sub.add_parser("run", help="run a scenario (default: thesis-stabilization), building missing or changed FMUs")
     r.add_argument("scenario", nargs="?", default=None, help="scenario name (see `cosim list`) or TOML file")
     r.add_argument("--out", default=None,
                    help="results folder (default: results/<name>-<time>); must not exist or be empty")
@@ -45,7 +45,8 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the shipped scenarios")
 
     c = sub.add_parser("compare", help="run scenarios (or read results folders) and print one metrics table")
-    c.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    c.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="scenario name (see `cosim list`), TOML file or results folder (read, not re-run)")
     c.add_argument("--json", action="store_true",
                    help="print the metrics of every run as JSON (on failure: {\"error\": ...})")
     c.add_argument("--fmu-dir", default=None, help="FMU folder (default: each scenario's, built if it is build/fmus)")
