@@ -324,8 +324,10 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             else:
                 cands = list(info.variables)
             expected = f"{'an ' + role if role else 'a variable'} of {fmu} ({paths[fmu].name})"
-            raise s.error(key, f"unknown variable {var!r} of FMU {fmu!r}", expected,
-                          suggest(var, cands) or suggest(var, info.variables) or swap_hint(fmu),
+            # a swapped FMU: the interface of the slot too, not only the closest names
+            hint = "; ".join(filter(None, [suggest(var, cands) or suggest(var, info.variables),
+                                           swap_hint(fmu)]))
+            raise s.error(key, f"unknown variable {var!r} of FMU {fmu!r}", expected, hint or None,
                           file=file)
         return v
 

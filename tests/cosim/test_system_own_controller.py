@@ -31,7 +31,7 @@ import pytest
 
 from cosim.master import simulate
 from cosim.results import run_scenario
-from cosim.scenario import load_scenario, resolve
+from cosim.scenario import ScenarioError, load_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "own-controller"
@@ -71,6 +71,23 @@ def test_the_doc_shows_the_files_the_test_uses():
     # one line plugs it in: the only line naming an FMU
     assert [ln for ln in scenario.splitlines() if ".fmu" in ln] == [
         'fmus.cascade.file = "./UprightLQR.fmu"   # the one line: relative to this file']
+
+
+def test_a_replacement_without_the_slot_names_the_slot_interface(example, tmp_path):
+    """An FMU in the cascade's slot that lacks a connected variable: the error names the
+    system's connection, the closest names and, as section 1 says, the slot's interface."""
+    _, build = example
+    scn = tmp_path / "wrong.toml"
+    scn.write_text(f'system = "sip-loop"\nstop_time = 1.0\nfmus.cascade.file = "{build}/Supervisor.fmu"\n')
+    with pytest.raises(ScenarioError) as ei:
+        resolve(load_scenario(scn), fmu_dir=build)
+    e = ei.value
+    assert e.file.endswith("sip-loop.toml") and e.key == "connections[6].to"
+    assert e.message == "unknown variable 'qd_meas[1]' of FMU 'cascade'"
+    assert e.hint == (
+        'did you mean "q_meas[1]", "q_meas[9]", "q_meas[8]"?; cascade is Supervisor.fmu, swapped '
+        f"by {scn}: fmus.cascade.file; a replacement needs the variables the system connects: "
+        "inputs enable, q_meas[1..9], qd_meas[1..9], outputs tau[1..7]")
 
 
 def test_the_example_fmu_passes_the_compliance_checks(example):
