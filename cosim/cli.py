@@ -17,7 +17,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a scenario (default: thesis-stabilization), building missing FMUs")
+    r = sub.add_parser("run", help="run a scenario (default: thesis-stabilization), building missing or changed FMUs")
     r.add_argument("scenario", nargs="?", default=None, help="scenario name (see `cosim list`) or TOML file")
     r.add_argument("--out", default=None,
                    help="results folder (default: results/<name>-<time>); must not exist or be empty")
@@ -45,7 +45,8 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the shipped scenarios")
 
     c = sub.add_parser("compare", help="run scenarios (or read results folders) and print one metrics table")
-    c.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    c.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="scenario name (see `cosim list`), TOML file or results folder (read, not re-run)")
     c.add_argument("--json", action="store_true",
                    help="print the metrics of every run as JSON (on failure: {\"error\": ...})")
     c.add_argument("--fmu-dir", default=None, help="FMU folder (default: each scenario's, built if it is build/fmus)")
@@ -57,8 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
     b.add_argument("--quiet", action="store_true", help="no progress output")
     b.add_argument("--from", dest="source", choices=["python", "modelica"], default="python",
-                   help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plant "
-                   "SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
+                   help="python: every FMU of fmu_catalog (sip_plants, pyfmu_controllers; default); "
+                   "modelica: the plant SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
     b.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=2,
                    help="FMI version of the FMUs: 2 (default, into build/fmus) or 3 (FMI 3.0, "
                    "same runtime core, into build/fmus3)")
@@ -83,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate docs/fmu-variables.md from the built FMUs")
     dc.add_argument("--fmu-dir", default="build/fmus",
                     help="FMU folder (default: build/fmus, built first if anything changed)")
-    dc.add_argument("--out", default="docs/fmu-variables.md", help="the file to write")
+    dc.add_argument("--out", default="docs/fmu-variables.md",
+                    help="the file to write (default: docs/fmu-variables.md)")
     dc.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 if the file differs from what the FMUs say")
 

@@ -264,8 +264,8 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             except FmuArchiveError as e:  # already one line: damaged FMU <path>: ...
                 raise s.error(key, str(e)) from None
             except Exception as e:  # fmpy raises plain Exceptions for broken files
-                raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 Co-Simulation "
-                              "FMU", BUILD_HINT, file=spec.origin) from None
+                raise s.error(key, f"{p} is not a readable FMU: {e}", "an FMI 2.0 or 3.0 "
+                              "Co-Simulation FMU", BUILD_HINT, file=spec.origin) from None
         info = cache[rp]
         if info.md.fmiVersion not in ("2.0", "3.0") or info.md.coSimulation is None:
             raise s.error(key, f"{p} is FMI {info.md.fmiVersion}"
@@ -324,8 +324,10 @@ def resolve(scenario: Scenario, *, fmu_dir: str | Path | None = None,
             else:
                 cands = list(info.variables)
             expected = f"{'an ' + role if role else 'a variable'} of {fmu} ({paths[fmu].name})"
-            raise s.error(key, f"unknown variable {var!r} of FMU {fmu!r}", expected,
-                          suggest(var, cands) or suggest(var, info.variables) or swap_hint(fmu),
+            # a swapped FMU: the interface of the slot too, not only the closest names
+            hint = "; ".join(filter(None, [suggest(var, cands) or suggest(var, info.variables),
+                                           swap_hint(fmu)]))
+            raise s.error(key, f"unknown variable {var!r} of FMU {fmu!r}", expected, hint or None,
                           file=file)
         return v
 

@@ -87,6 +87,19 @@ def test_top_level_key_after_a_table_gets_the_toml_hint(scenario_file):
     assert "top-level key" in e.hint
 
 
+def test_stop_time_after_a_table_is_missing_with_the_toml_hint(scenario_file):
+    # the most common case of the TOML rule: stop_time below the first header is no top-level
+    # key, so it is "missing"; the message says where it went (a table, an array of tables)
+    hint = ("stop_time is written inside {}: in TOML a key belongs to the table above it "
+            "unless written before the first [table] header")
+    moved = GOOD.replace("stop_time = 1.0\n", "")
+    e = error_of(scenario_file, moved.replace("[fmus.ctrl]\n", "[fmus.ctrl]\nstop_time = 1.0\n"),
+                 resolve_too=False)
+    assert (e.key, e.message, e.hint) == ("stop_time", "missing", hint.format("fmus.ctrl"))
+    e = error_of(scenario_file, moved + "stop_time = 1.0\n", resolve_too=False)
+    assert e.hint == hint.format("connections[2]")
+
+
 def test_bad_coupling_suggests(scenario_file):
     e = error_of(scenario_file, 'coupling = "jacobian"\n' + GOOD, resolve_too=False)
     assert e.key == "coupling" and '"gauss-seidel", "jacobi"' in e.expected
@@ -138,6 +151,17 @@ def test_missing_fmu_file_hints_cosim_build(scenario_file, tmp_path):
     assert e.key == "fmus.ctrl.file"
     assert "Sensors.fmu" in e.message and "does not exist" in e.message
     assert "`cosim build`" in e.hint and "fmu_dir" in e.expected
+
+
+def test_unreadable_fmu_expects_fmi_2_or_3(scenario_file, tmp_path):
+    import zipfile
+
+    bad = tmp_path / "Bad.fmu"  # a zip whose modelDescription.xml fmpy's schema check refuses
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("modelDescription.xml", '<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0"/>')
+    e = error_of(scenario_file, GOOD.replace('file = "Gain.fmu"', f'file = "{bad}"'))
+    assert e.key == "fmus.ctrl.file" and e.message.startswith(f"{bad} is not a readable FMU: ")
+    assert e.expected == "an FMI 2.0 or 3.0 Co-Simulation FMU"  # the master runs both
 
 
 def test_parameter_errors(scenario_file):
