@@ -230,6 +230,34 @@ def test_cli_json_summary(tmp_path, capsys):
     assert v["success_ci95"] == pytest.approx([0.0, 1.959964 ** 2 / (2 + 1.959964 ** 2)], abs=1e-6)
 
 
+def test_cli_json_errors_are_one_json_object(tmp_path, capsys):
+    """`cosim sweep --json` on a bad spec, a taken results folder or no spec at all: stdout is
+    one {"error": ...} object naming the file and key (as `cosim run --json`), stderr the line."""
+    from cosim.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(MC.replace('relative = 0.2', 'relativ = 0.2'))
+    assert main(["sweep", str(bad), "--json"]) == 2
+    cap = capsys.readouterr()
+    err = json.loads(cap.out)["error"]
+    assert err["type"] == "SweepError" and err["file"] == str(bad)
+    assert err["key"] == 'parameters."plant.m[9]".relativ'
+    assert 'did you mean "relative"' in err["message"] and "cosim sweep:" in cap.err
+
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "x").write_text("")
+    good = tmp_path / "good.toml"
+    good.write_text(MC)
+    assert main(["sweep", str(good), "--json", "--out", str(taken)]) == 2
+    err = json.loads(capsys.readouterr().out)["error"]
+    assert err["type"] == "FileExistsError" and "--resume continues it" in err["message"]
+
+    assert main(["sweep", "--json"]) == 2
+    err = json.loads(capsys.readouterr().out)["error"]
+    assert err["type"] == "UsageError" and "give a SPEC" in err["message"]
+
+
 def test_wilson_interval_reference_values():
     from cosim.sweep.summary import wilson
 
