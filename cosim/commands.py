@@ -271,8 +271,11 @@ def docs(fmu_dir: str, out: str, *, check: bool = False) -> int:
     except (OSError, ValueError) as e:
         print(f"cosim docs: {e}", file=sys.stderr)
         return 2
-    if check:
-        print(f"{out}: {'up to date' if same else 'STALE: run `cosim docs` and commit it'}")
+    if check:  # the advice repeats the non-default folders, so following it makes --check pass
+        again = " ".join(["cosim docs"] + ([f"--fmu-dir {fmu_dir}"] if Path(fmu_dir) != Path(
+            "build/fmus") else []) + ([f"--out {out}"] if Path(out) != Path(
+            "docs/fmu-variables.md") else []))
+        print(f"{out}: {'up to date' if same else f'STALE: run `{again}` and commit it'}")
         return 0 if same else 1
     print(f"{out}: {'unchanged' if same else 'written'} (from {fmu_dir})")
     return 0

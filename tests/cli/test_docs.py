@@ -39,3 +39,23 @@ def test_the_reference_states_units_causality_and_start_values(pset, project_fmu
     assert g[4:6] == ["m/s2", "9.81"]
     fmus = re.findall(r"^## (\w+)$", text, flags=re.M)
     assert fmus == sorted(p.stem for p in project_fmus.glob("*.fmu"))
+
+
+def test_stale_check_advice_makes_the_check_pass(project_fmus, tmp_path, capsys, monkeypatch):
+    """`cosim docs --check` on a non-default file says the command that fixes it (with the
+    same --fmu-dir and --out), and running that command makes the check pass."""
+    import shlex
+
+    from cosim.cli import main
+
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "vars.md"
+    out.write_text("old\n")
+    args = ["docs", "--check", "--fmu-dir", str(project_fmus), "--out", str(out)]
+    assert main(args) == 1
+    said = capsys.readouterr().out
+    advice = re.search(r"STALE: run `([^`]+)`", said).group(1)
+    assert f"--out {out}" in advice
+    assert out.read_text() == "old\n"  # --check writes nothing
+    assert main(shlex.split(advice)[1:]) == 0
+    assert main(args) == 0 and "up to date" in capsys.readouterr().out
