@@ -57,8 +57,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
     b.add_argument("--quiet", action="store_true", help="no progress output")
     b.add_argument("--from", dest="source", choices=["python", "modelica"], default="python",
-                   help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plant "
-                   "SphericalPendulumCartesian from modelica/SIPCosim through pymoca")
+                   help="python: every FMU from fmu_build/pyfmu_controllers (default); modelica: the plants "
+                   "SphericalPendulumCartesian, SphericalPendulumRobot and SphericalPendulumRobotElastic from "
+                   "modelica/SIPCosim through pymoca (BLT sorting)")
+    b.add_argument("names", nargs="*", metavar="FMU", help="FMUs to build (default: all of the route)")
     b.add_argument("--fmi", dest="fmi_version", type=int, choices=[2, 3], default=2,
                    help="FMI version of the FMUs: 2 (default, into build/fmus) or 3 (FMI 3.0, "
                    "same runtime core, into build/fmus3)")
@@ -216,7 +218,7 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "build":
         from .commands import build
         return build(args.out, force=args.force, quiet=args.quiet, source=args.source,
-                     fmi_version=args.fmi_version)
+                     fmi_version=args.fmi_version, names=args.names or None)
     if args.command == "trajectory":
         from pyfmu_controllers.trajectory_cli import run_trajectory
         return run_trajectory(args)

@@ -25,20 +25,17 @@ import numpy as np
 
 from fmu_build.contract import CONTINUOUS, Check, Component, Range
 
+from .blt import BltSolution, ModelicaError, solve_blt
+
 PACKAGE = "SIPCosim"
 MODELS = {  # FMU name -> Modelica class
     "SphericalPendulumCartesian": "SIPCosim.Plants.SphericalPendulumCartesian",
     "SphericalPendulumRobot": "SIPCosim.Plants.SphericalPendulumRobot",
     "SphericalPendulumRobotElastic": "SIPCosim.Plants.SphericalPendulumRobotElastic",
 }
-BUILDABLE = ("SphericalPendulumCartesian",)
+BUILDABLE = tuple(MODELS)  # every plant has a Modelica build route
 
 
-PIVOT_MIN = 1e-9  # smallest constant coefficient the elimination divides by
-
-
-class ModelicaError(RuntimeError):
-    """pymoca failed, or the translated model is not what the build needs."""
 
 
 def modelica_dir() -> Path:
@@ -108,6 +105,10 @@ def scalar_names(variables) -> list[str]:
         name, n = v.symbol.name(), v.symbol.numel()
         out += [name] if n == 1 else [f"{name}[{k}]" for k in range(1, n + 1)]
     return out
+
+
+def _named(names: list[str]) -> ca.SX:
+    return ca.vertcat(*[ca.SX.sym(n) for n in names]) if names else ca.SX(0, 1)
 
 
 @dataclass
@@ -182,18 +183,22 @@ def to_sx(model, name: str = "model") -> DaeSX:
 
     f = model.dae_residual_function.expand()
     fi = model.initial_residual_function.expand() if model.initial_equations else None
-    x = ca.SX.sym("x", f.size1_in(1))
-    xd = ca.SX.sym("xdot", f.size1_in(2))
-    z = ca.SX.sym("z", f.size1_in(3))
-    u = ca.SX.sym("u", f.size1_in(4))
+    # scalar symbols named as in Modelica, so that the sorting's messages name the equations
+    x_names, z_names, u_names = scalar_names(model.states), scalar_names(model.alg_states), scalar_names(model.inputs)
+    if (len(x_names), len(z_names), len(u_names)) != (f.size1_in(1), f.size1_in(3), f.size1_in(4)):
+        raise ModelicaError(f"{name}: pymoca's variables do not match its residual function's inputs")
+    x = _named(x_names)
+    xd = _named([f"der({n})" for n in x_names])
+    z = _named(z_names)
+    u = _named(u_names)
     t = ca.SX.sym("t")
     res = f(t, x, xd, z, u, c_num, p_full)
     if ca.depends_on(res, t):
         raise ModelicaError(f"{name}: the plant equations depend on time explicitly")
     init = fi(0, x, xd, z, u, c_num, p_full) if fi is not None else ca.SX(0, 1)
     return DaeSX(name=name, x=x, xdot=xd, z=z, u=u, p=p, residual=res,
-                 x_names=scalar_names(model.states), z_names=scalar_names(model.alg_states),
-                 u_names=scalar_names(model.inputs), p_names=[p_names_all[i] for i in indep_idx],
+                 x_names=x_names, z_names=z_names,
+                 u_names=u_names, p_names=[p_names_all[i] for i in indep_idx],
                  p_default=np.array([values[i] for i in indep_idx], float), initial_residual=init)
 
 
@@ -220,97 +225,54 @@ def parameter_values(model, name: str = "model") -> dict[str, float]:
     return dict(zip(all_names, out.tolist()))
 
 
-def eliminate(equations: list, unknowns: list) -> dict[int, ca.SX]:
-    """Solve ``equations(unknowns) = 0`` symbolically, as a Modelica tool's tearing would.
+def test_point(dae: DaeSX, seed: int = 0) -> tuple[ca.SX, np.ndarray]:
+    """The known symbols ``[x; u; p]`` and the point at which the sorting checks its pivots:
+    default parameters and a generic state and input (fixed pseudo-random numbers in [-1, 1],
+    away from the special postures at which a coefficient such as cos(q) could vanish)."""
+    rng = np.random.default_rng(seed)
+    known = ca.vertcat(dae.x, dae.u, dae.p)
+    value = np.r_[rng.uniform(-1, 1, dae.x.numel() + dae.u.numel()), dae.p_default]
+    return known, value
 
-    Repeatedly: an equation affine in an unknown with a constant, nonzero coefficient defines
-    that unknown, which is substituted everywhere; equations with a single unknown go first.
-    The rest must be linear in the rest of the unknowns (the joint accelerations) and is solved
-    with a symbolic linear solve. Returns unknown index -> expression free of every unknown."""
-    eqs = list(equations)
-    unk = {i: u for i, u in enumerate(unknowns)}
-    names = {u.name(): i for i, u in unk.items()}
-    sol: dict[int, ca.SX] = {}
 
-    def deps(e):
-        return {names[s.name()] for s in ca.symvar(e) if s.name() in names and names[s.name()] in unk}
-
-    def substitute(k, expr):
-        nonlocal eqs
-        sym = unk.pop(k)
-        if eqs:
-            eqs = list(ca.vertsplit(ca.substitute(ca.vertcat(*eqs), sym, expr)))
-        for j in list(sol):
-            sol[j] = ca.substitute(sol[j], sym, expr)
-        sol[k] = expr
-
-    while eqs:
-        best = None
-        for j, e in enumerate(eqs):
-            d = deps(e)
-            if not d:
-                if not ca.is_equal(ca.simplify(e), ca.SX(0)) and not (e.is_constant() and float(ca.evalf(e)) == 0):
-                    raise ModelicaError("an equation holds no unknown and is not 0 = 0 (over-determined)")
-                best = ("drop", j)
-                break
-            cand = []
-            for k in sorted(d):
-                coef = ca.jacobian(e, unk[k])
-                if coef.is_constant():
-                    c = float(ca.evalf(coef))
-                    # a pivot like cos(pi/2) = 6e-17 is zero in exact arithmetic: never divide by it
-                    if abs(c) > PIVOT_MIN:
-                        cand.append((abs(c), k, c))
-            if cand:
-                _, k, c = max(cand)
-                if best is None or len(d) == 1:
-                    best = ("solve", j, k, c)
-                if len(d) == 1:
-                    break
-        if best is None:
-            break
-        if best[0] == "drop":
-            eqs.pop(best[1])
-            continue
-        _, j, k, coef = best
-        e = eqs.pop(j)
-        rest = ca.substitute(e, unk[k], ca.SX(0))
-        substitute(k, -rest / coef)
-    if eqs:
-        keys = sorted(unk)
-        v = ca.vertcat(*[unk[k] for k in keys])
-        E = ca.vertcat(*eqs)
-        if len(eqs) != len(keys):
-            raise ModelicaError(f"{len(eqs)} equations left for {len(keys)} unknowns")
-        A = ca.jacobian(E, v)
-        if ca.depends_on(A, v):
-            raise ModelicaError("the remaining equations are not linear in the remaining unknowns")
-        b = -ca.substitute(E, v, ca.SX.zeros(v.shape))
-        xs = ca.solve(A, b)
-        for n, k in enumerate(keys):
-            substitute(k, xs[n])
-    if unk:
-        raise ModelicaError(f"unknowns left undetermined: {[u.name() for u in unk.values()]}")
-    return sol
+def solve_dae(dae: DaeSX) -> BltSolution:
+    """The BLT solution (:func:`sip_plants.blt.solve_blt`) of the DAE for ``[xdot; z]``; the
+    state derivatives are the preferred tear unknowns of an algebraic loop (the joint
+    accelerations of the Newton-Euler equations)."""
+    v = ca.vertcat(dae.xdot, dae.z)
+    known, value = test_point(dae)
+    names = [f"der({n})" for n in dae.x_names] + dae.z_names
+    return solve_blt(list(ca.vertsplit(dae.residual)), v, known, value, unknown_names=names,
+                     prefer_tear=frozenset(range(dae.xdot.numel())))
 
 
 def explicit_ode(dae: DaeSX) -> ca.SX:
     """``xdot(x, u, p)`` of the translated DAE."""
-    v = ca.vertcat(dae.xdot, dae.z)
-    syms = [v[k] for k in range(v.numel())]
-    sol = eliminate(list(ca.vertsplit(dae.residual)), syms)
-    return ca.vertcat(*[sol[k] for k in range(dae.xdot.numel())])
+    sol = solve_dae(dae)
+    return ca.vertcat(*sol.values[:dae.xdot.numel()])
 
 
 def initial_state(dae: DaeSX) -> ca.SX:
-    """``x0(p)`` from the initial equations (which must fix every state directly)."""
-    syms = [dae.x[k] for k in range(dae.x.numel())]
-    sol = eliminate(list(ca.vertsplit(dae.initial_residual)), syms)
-    return ca.vertcat(*[sol[k] for k in range(dae.x.numel())])
+    """``x0(p)`` from the initial equations. If they fix the states alone (``q = q0``), they are
+    solved alone; if they hold derivatives or algebraic variables (the elastic plant's motors
+    start at rest, ``der(qd[i]) = 0``), they are solved together with the DAE, as a Modelica
+    tool's initialization does. The states must follow from the parameters alone."""
+    known, value = test_point(dae)
+    nx, nu = dae.x.numel(), dae.u.numel()
+    init = list(ca.vertsplit(dae.initial_residual))
+    v_dae = ca.vertcat(dae.xdot, dae.z)
+    if not init or not ca.depends_on(dae.initial_residual, v_dae):
+        sol = solve_blt(init, dae.x, ca.vertcat(dae.u, dae.p), value[nx:], unknown_names=dae.x_names)
+        return ca.vertcat(*sol.values)
+    unknowns = ca.vertcat(dae.x, v_dae)
+    names = dae.x_names + [f"der({n})" for n in dae.x_names] + dae.z_names
+    sol = solve_blt(init + list(ca.vertsplit(dae.residual)), unknowns, ca.vertcat(dae.u, dae.p), value[nx:],
+                    unknown_names=names, prefer_tear=frozenset(range(nx, 2 * nx)))
+    return ca.vertcat(*sol.values[:nx])
 
 
 # --------------------------------------------------------------------------------------------
-# SphericalPendulumCartesian: Modelica names -> FMU names
+# Modelica names -> FMU names
 # --------------------------------------------------------------------------------------------
 
 CARTESIAN_STATES = {"qp[1]": "q[8]", "qp[2]": "q[9]", "qpd[1]": "qd[8]", "qpd[2]": "qd[9]",
@@ -318,7 +280,11 @@ CARTESIAN_STATES = {"qp[1]": "q[8]", "qp[2]": "q[9]", "qpd[1]": "qd[8]", "qpd[2]
 
 
 def fmu_parameter_name(modelica_name: str) -> str:
-    """Modelica parameter name -> FMU parameter name (records link<i> -> m[i], com[i,k], I[i,k])."""
+    """Modelica parameter name -> FMU parameter name (records link<i> -> m[i], com[i,k], I[i,k]).
+
+    ``link<i>.com``, ``link<i>.inertia`` are the record's data-frame values; they are the FMU's
+    ``com[i,k]``, ``I[i,k]`` (DH frame) only where the data frame is the DH frame (rotX = 0,
+    origin = 0); :func:`_link_parameters` maps the others through the record's transform."""
     if modelica_name.startswith("link"):
         body, _, field = modelica_name[4:].partition(".")
         if field == "mass":
@@ -330,12 +296,120 @@ def fmu_parameter_name(modelica_name: str) -> str:
     return modelica_name
 
 
-def _reorder(sym_names: list[str], sym: ca.SX, wanted: list[str], what: str) -> ca.SX:
-    index = {n: k for k, n in enumerate(sym_names)}
-    missing = [n for n in wanted if n not in index]
+# inertia 6-vector order of LinkData (xx, yy, zz, xy, xz, yz) -> 3x3 index pairs
+_I6 = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+
+
+def _link_parameters(dae: DaeSX, fmu_sym: dict[str, ca.SX], values: dict[str, float]) -> tuple[dict, dict]:
+    """For each record ``link<i>`` whose data frame is not the DH frame (bodies 1-6: the URDF
+    link frames), the record's data-frame ``com``, ``inertia`` as expressions of the FMU's
+    DH-frame parameters ``com[i,k]``, ``I[i,k]``: the inverse of the record's fixed transform
+    ``comDH = R_x(rotX) com + origin``, ``I_DH = R_x I R_x^T`` (``rotX``, ``origin`` keep their
+    defaults; they are not FMU parameters). Returns (Modelica name -> expression, FMU name ->
+    default, the record's own ``comDH``/``inertiaDH`` binding)."""
+    defaults = dict(zip(dae.p_names, dae.p_default))
+    exprs, starts = {}, {}
+    bodies = sorted({n[4:].partition(".")[0] for n in dae.p_names if n.startswith("link")}, key=int)
+    for i in bodies:
+        rot = defaults.get(f"link{i}.rotX", 0.0)
+        origin = np.array([defaults.get(f"link{i}.origin[{k}]", 0.0) for k in (1, 2, 3)])
+        if rot == 0.0 and not origin.any():
+            continue  # data frame = DH frame: mapped by name
+        c, s_ = np.cos(rot), np.sin(rot)
+        R = ca.DM([[1, 0, 0], [0, c, -s_], [0, s_, c]])
+        com_dh = ca.vertcat(*[fmu_sym[f"com[{i},{k}]"] for k in (1, 2, 3)])
+        com = R.T @ (com_dh - ca.DM(origin))
+        I_dh = ca.SX(3, 3)
+        for k, (a, b) in enumerate(_I6):
+            I_dh[a, b] = I_dh[b, a] = fmu_sym[f"I[{i},{k + 1}]"]
+        inertia = R.T @ I_dh @ R
+        for k in range(3):
+            exprs[f"link{i}.com[{k + 1}]"] = com[k]
+            starts[f"com[{i},{k + 1}]"] = values[f"link{i}.comDH[{k + 1}]"]
+        for k, (a, b) in enumerate(_I6):
+            exprs[f"link{i}.inertia[{k + 1}]"] = inertia[a, b]
+            starts[f"I[{i},{k + 1}]"] = values[f"link{i}.inertiaDH[{k + 1}]"]
+    return exprs, starts
+
+
+def _plant_from_modelica(fmu_name: str, ref: Component, state_names: dict[str, str], folder: Path | None,
+                         note: str = "") -> Component:
+    """The FMU ``fmu_name`` from its Modelica class: pymoca, BLT sorting, then the variable
+    names, metadata, validity checks and integrator step of the Python-built definition ``ref``.
+    ``state_names``: Modelica state -> FMU state where they differ. Every FMU parameter of
+    ``ref`` must have a Modelica counterpart (by name, or through :func:`_link_parameters`)."""
+    model = translate(MODELS[fmu_name], folder)
+    dae = to_sx(model, fmu_name)
+    sol = solve_dae(dae)
+    nx = dae.x.numel()
+    xdot = ca.vertcat(*sol.values[:nx])
+    names = [f"der({n})" for n in dae.x_names] + dae.z_names
+    torn = [b for b in sol.blocks if b.tears]
+    sorting = (f"BLT: {len(names)} unknowns in {len(sol.blocks)} blocks, largest {sol.largest}"
+               + "".join(f"; a linear block of {len(b.unknowns)} torn at {len(b.tears)} "
+                         f"({', '.join(names[t] for t in b.tears)})" for b in torn))
+    z_index = {n: k for k, n in enumerate(dae.z_names)}
+    missing_y = [v.name for v in ref.outputs if v.name not in z_index]
+    if missing_y:
+        raise ModelicaError(f"{fmu_name}: the Modelica model has no outputs {missing_y}")
+    y = ca.vertcat(*[sol.values[nx + z_index[v.name]] for v in ref.outputs]) if ref.outputs else ca.SX(0, 1)
+    x0 = initial_state(dae)
+    # states and inputs in the FMU's order
+    mo_state = {fmu: mo for mo, fmu in state_names.items()}
+    try:
+        x_order = [dae.x_names.index(mo_state.get(v.name, v.name)) for v in ref.states]
+        u_order = [dae.u_names.index(v.name) for v in ref.inputs]
+    except ValueError:
+        raise ModelicaError(f"{fmu_name}: Modelica states {dae.x_names} / inputs {dae.u_names} differ from the "
+                            f"FMU's {[v.name for v in ref.states]} / {[v.name for v in ref.inputs]}") from None
+    if len(x_order) != nx or len(u_order) != dae.u.numel():
+        raise ModelicaError(f"{fmu_name}: Modelica states {dae.x_names} / inputs {dae.u_names} differ from the "
+                            f"FMU's {[v.name for v in ref.states]} / {[v.name for v in ref.inputs]}")
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", len(u_order))
+    x_mo, u_mo = [None] * nx, [None] * len(u_order)
+    for k, i in enumerate(x_order):
+        x_mo[i] = x[k]
+    for k, i in enumerate(u_order):
+        u_mo[i] = u[k]
+    # parameters: the FMU's, in its order; the Modelica-only ones (rotX, origin) keep their defaults
+    ref_names = [v.name for v in ref.parameters]
+    p = ca.SX.sym("p", len(ref_names))
+    fmu_sym = {n: p[k] for k, n in enumerate(ref_names)}
+    values = parameter_values(model, fmu_name)
+    link_exprs, defaults = _link_parameters(dae, fmu_sym, values)
+    p_mo = []
+    for n, dflt in zip(dae.p_names, dae.p_default):
+        fmu = fmu_parameter_name(n)
+        if n in link_exprs:
+            p_mo.append(link_exprs[n])
+        elif fmu in fmu_sym:
+            p_mo.append(fmu_sym[fmu])
+            defaults[fmu] = float(dflt)
+        else:
+            p_mo.append(ca.SX(float(dflt)))
+    missing = [n for n in ref_names if n not in defaults]
     if missing:
-        raise ModelicaError(f"the Modelica model has no {what} {missing}")
-    return ca.vertcat(*[sym[index[n]] for n in wanted])
+        raise ModelicaError(f"{fmu_name}: the Modelica model has no parameters for the FMU parameters {missing}")
+    args = [dae.x, dae.u, dae.p]
+    vals = [ca.vertcat(*x_mo), ca.vertcat(*u_mo), ca.vertcat(*p_mo)]
+    xdot_fmu, y_fmu, x0_fmu = ca.substitute([xdot, y, x0], args, vals)
+    xdot_fmu = ca.vertcat(*[xdot_fmu[i] for i in x_order])
+    x0_fmu = ca.vertcat(*[x0_fmu[i] for i in x_order])
+    # the FMU computes x0 from its parameters: the inputs are at their start values (the
+    # elastic plant's rest motor angles would hold F_ext too), as in the Python definition
+    u_start = ca.DM([float(v.start or 0.0) for v in ref.inputs])
+    x0_fmu = ca.substitute(x0_fmu, u, u_start) if ref.inputs else x0_fmu
+    if ca.depends_on(x0_fmu, x):
+        raise ModelicaError(f"{fmu_name}: the initial equations must fix the states from parameters only")
+    params = [replace(v, start=defaults[v.name]) for v in ref.parameters]  # ranges: min/max kept
+    checks = [Check(ca.substitute(ca.SX(e), ref.p, p), m) for c in ref.checks if not isinstance(c, Range)
+              for e, m in c.conditions()]
+    return Component(kind=CONTINUOUS,
+        name=ref.name, description=ref.description + " (built from modelica/SIPCosim through pymoca)",
+        x=x, u=u, p=p, xdot=xdot_fmu, y=y_fmu, x0=x0_fmu, states=ref.states, inputs=ref.inputs,
+        outputs=ref.outputs, parameters=params, state_is_output=ref.state_is_output, checks=checks,
+        h_int=ref.h_int, notes=list(ref.notes) + [sorting] + ([note] if note else []))
 
 
 def cartesian_plant_from_modelica(folder: Path | None = None) -> Component:
@@ -344,58 +418,34 @@ def cartesian_plant_from_modelica(folder: Path | None = None) -> Component:
     defaults are the Modelica ones (equal to the TOML data, tests/modelica/test_parameters.py)."""
     from .plants import cartesian_plant
 
-    ref = cartesian_plant()
-    dae = to_sx(translate(MODELS["SphericalPendulumCartesian"], folder), "SphericalPendulumCartesian")
-    xdot = explicit_ode(dae)
-    x0 = initial_state(dae)
-    # states and inputs in the FMU's order
-    mo_state = {fmu: mo for mo, fmu in CARTESIAN_STATES.items()}
-    state_names = [v.name for v in ref.states]
-    x_order = [dae.x_names.index(mo_state[n]) for n in state_names]
-    x = ca.SX.sym("x", len(x_order))
-    u = ca.SX.sym("u", len(ref.inputs))
-    x_mo = [None] * len(x_order)
-    for k, i in enumerate(x_order):
-        x_mo[i] = x[k]
-    u_mo_order = [dae.u_names.index(v.name) for v in ref.inputs]
-    u_mo = [None] * len(u_mo_order)
-    for k, i in enumerate(u_mo_order):
-        u_mo[i] = u[k]
-    if any(e is None for e in u_mo):
-        raise ModelicaError(f"Modelica inputs {dae.u_names} differ from the FMU's {[v.name for v in ref.inputs]}")
-    # parameters: the FMU's, in its order; the others keep their Modelica defaults
-    fmu_names = [fmu_parameter_name(n) for n in dae.p_names]
-    p = ca.SX.sym("p", len(ref.parameters))
-    p_mo = []
-    defaults = {}
-    for n, fmu, dflt in zip(dae.p_names, fmu_names, dae.p_default):
-        if fmu in [v.name for v in ref.parameters]:
-            k = [v.name for v in ref.parameters].index(fmu)
-            p_mo.append(p[k])
-            defaults[fmu] = float(dflt)
-        else:
-            p_mo.append(ca.SX(float(dflt)))
-    missing = [v.name for v in ref.parameters if v.name not in defaults]
-    if missing:
-        raise ModelicaError(f"the Modelica model has no parameters for the FMU parameters {missing}")
-    args = [dae.x, dae.u, dae.p]
-    vals = [ca.vertcat(*x_mo), ca.vertcat(*u_mo), ca.vertcat(*p_mo)]
-    xdot_fmu = ca.substitute([xdot], args, vals)[0]
-    xdot_fmu = ca.vertcat(*[xdot_fmu[i] for i in x_order])
-    x0_fmu = ca.substitute([x0], args, vals)[0]
-    x0_fmu = ca.vertcat(*[x0_fmu[i] for i in x_order])
-    if ca.depends_on(x0_fmu, ca.vertcat(x, u)):
-        raise ModelicaError("the initial equations must fix the states from parameters only")
-    params = [replace(v, start=defaults[v.name]) for v in ref.parameters]  # ranges: min/max kept
-    checks = [Check(ca.substitute(ca.SX(e), ref.p, p), m) for c in ref.checks if not isinstance(c, Range)
-              for e, m in c.conditions()]
-    return Component(kind=CONTINUOUS,
-        name=ref.name, description=ref.description + " (built from modelica/SIPCosim through pymoca)",
-        x=x, u=u, p=p, xdot=xdot_fmu, y=ca.SX(0, 1), x0=x0_fmu, states=ref.states, inputs=ref.inputs,
-        outputs=[], parameters=params, state_is_output=ref.state_is_output, checks=checks, h_int=ref.h_int)
+    return _plant_from_modelica("SphericalPendulumCartesian", cartesian_plant(), CARTESIAN_STATES, folder)
 
 
-FACTORIES: dict[str, Callable[[], Component]] = {"SphericalPendulumCartesian": cartesian_plant_from_modelica}
+LINK_NOTE = ("com[i,k], I[i,k] of bodies 1-6 are DH-frame values; the Modelica records hold them in the "
+             "URDF link frame, which the FMU sets through the inverse of the record's fixed transform (rotX, origin)")
+
+
+def robot_plant_from_modelica(folder: Path | None = None) -> Component:
+    """SphericalPendulumRobot (rigid, 18 states) from modelica/SIPCosim: interface, checks and
+    integrator step of :func:`sip_plants.plants.rigid_plant`, every one of its parameters."""
+    from .plants import rigid_plant
+
+    return _plant_from_modelica("SphericalPendulumRobot", rigid_plant(), {}, folder, LINK_NOTE)
+
+
+def elastic_plant_from_modelica(folder: Path | None = None) -> Component:
+    """SphericalPendulumRobotElastic (32 states) from modelica/SIPCosim, as
+    :func:`robot_plant_from_modelica` for :func:`sip_plants.plants.elastic_plant`."""
+    from .plants import elastic_plant
+
+    return _plant_from_modelica("SphericalPendulumRobotElastic", elastic_plant(), {}, folder, LINK_NOTE)
+
+
+FACTORIES: dict[str, Callable[[], Component]] = {
+    "SphericalPendulumCartesian": cartesian_plant_from_modelica,
+    "SphericalPendulumRobot": robot_plant_from_modelica,
+    "SphericalPendulumRobotElastic": elastic_plant_from_modelica,
+}
 
 
 def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[str], None] | None = None,
@@ -412,7 +462,11 @@ def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[s
     paths = []
     for n in names:
         t0 = time.perf_counter()
-        paths.append(build_fmu(FACTORIES[n](), Path(out), force=force))
+        defn = FACTORIES[n]()
+        t1 = time.perf_counter()
+        paths.append(build_fmu(defn, Path(out), force=force))
         if progress:
-            progress(f"{n} (from {MODELS[n]} via pymoca): {time.perf_counter() - t0:.1f} s")
+            sorting = next((s for s in defn.notes if s.startswith("BLT")), "")
+            progress(f"{n} (from {MODELS[n]} via pymoca; {sorting}): translation and sorting {t1 - t0:.1f} s, "
+                     f"C code and FMU {time.perf_counter() - t1:.1f} s")
     return paths

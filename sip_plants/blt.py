@@ -1,0 +1,239 @@
+"""Block-lower-triangular (BLT) sorting of an equation system, as a Modelica tool does it.
+
+``solve_blt(F, v, known, known_value)`` makes ``F(v, known) = 0`` explicit, ``v = g(known)``:
+
+1. the incidence of the equations on the unknowns (``ca.jacobian_sparsity``) is matched
+   (``scipy.sparse.csgraph.maximum_bipartite_matching``: every equation gets one unknown; none
+   left means the system is structurally singular);
+2. the equations are a directed graph (equation i needs the one that solves an unknown it holds);
+   its strongly connected components (``connected_components(..., connection="strong")``) are
+   the blocks, solved in topological order;
+3. into each equation only the already-solved unknowns it holds are substituted, once, so the
+   cost grows about linearly with the size of the system (the SX graph is shared, never copied);
+4. a scalar block must be affine in its unknown, ``c v + r = 0``: ``v = -r / c``. ``c`` may
+   depend on earlier unknowns but must not be zero at the test point (default parameters and a
+   generic state): a structural entry that is numerically zero (``cos(pi/2) = 6e-17``) is refused;
+5. a larger block must be linear in its unknowns. It is *torn*: tear unknowns (state
+   derivatives first, then the unknown held by most open equations) are taken as known until
+   every other unknown of the block follows from one equation with one open unknown; the left
+   equations are the residuals, affine in the tears, ``A t + b = 0``, solved by ``ca.solve``
+   (for the robot: the 9 joint accelerations, ``A`` is the mass matrix up to order and sign,
+   the torn unknowns are the recursive Newton-Euler pass). A block that is nonlinear in its own
+   unknowns is refused with its equations and unknowns named.
+
+Only equations and unknowns as SX are needed: :mod:`sip_plants.from_modelica` feeds it
+pymoca's DAE residual.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
+
+PIVOT_MIN = 1e-9  # smallest |coefficient| at the test point a scalar solve divides by
+COND_MAX = 1e12  # largest condition number of a torn block's matrix at the test point
+
+
+class ModelicaError(RuntimeError):
+    """pymoca failed, or the translated model is not what the build needs."""
+
+
+@dataclass
+class Block:
+    equations: list[int]
+    unknowns: list[int]
+    tears: list[int] = field(default_factory=list)
+
+
+@dataclass
+class BltSolution:
+    values: list  # unknown index -> SX expression of the known symbols
+    blocks: list[Block]  # in solution order
+
+    @property
+    def largest(self) -> int:
+        return max((len(b.unknowns) for b in self.blocks), default=0)
+
+
+def _label(eq: ca.SX, k: int, width: int = 90) -> str:
+    s = str(eq)
+    return f"#{k}: {s if len(s) <= width else s[:width] + '...'} = 0"
+
+
+def _incidence(equations: list, unknowns: ca.SX) -> list[list[int]]:
+    sp = ca.jacobian_sparsity(ca.vertcat(*equations), unknowns)
+    rows, cols = sp.get_triplet()
+    inc: list[list[int]] = [[] for _ in equations]
+    for r, c in zip(rows, cols):
+        inc[r].append(c)
+    return inc
+
+
+def _blocks(inc: list[list[int]], n: int, unk_names: list[str], eq_labels) -> list[Block]:
+    rows = [r for r, cs in enumerate(inc) for _ in cs]
+    cols = [c for cs in inc for c in cs]
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    match = maximum_bipartite_matching(graph, perm_type="column")  # equation -> unknown
+    if (match < 0).any():
+        bad_eq = [int(r) for r in np.flatnonzero(match < 0)]
+        matched = set(int(c) for c in match if c >= 0)
+        bad_unk = [unk_names[c] for c in range(n) if c not in matched]
+        raise ModelicaError("the equations are structurally singular: no unknown for "
+                            f"{[eq_labels(r) for r in bad_eq[:5]]}; unknowns no equation determines: {bad_unk[:10]}")
+    owner = np.empty(n, int)  # unknown -> equation that solves it
+    owner[match] = np.arange(n)
+    # edge i -> j: equation i holds the unknown equation j solves
+    er = [r for r, cs in enumerate(inc) for c in cs if owner[c] != r]
+    ec = [int(owner[c]) for r, cs in enumerate(inc) for c in cs if owner[c] != r]
+    dep = csr_matrix((np.ones(len(er)), (er, ec)), shape=(n, n))
+    n_comp, label = connected_components(dep, directed=True, connection="strong")
+    members: list[list[int]] = [[] for _ in range(n_comp)]
+    for r in range(n):
+        members[label[r]].append(r)
+    needs: list[set[int]] = [set() for _ in range(n_comp)]
+    for i, j in zip(er, ec):
+        if label[i] != label[j]:
+            needs[label[i]].add(label[j])
+    users: list[list[int]] = [[] for _ in range(n_comp)]
+    for b, ns in enumerate(needs):
+        for m in ns:
+            users[m].append(b)
+    open_needs = [len(ns) for ns in needs]
+    ready = [(members[b][0], b) for b in range(n_comp) if open_needs[b] == 0]
+    heapq.heapify(ready)
+    order = []
+    while ready:  # Kahn's topological sort, the lowest equation number first among the ready
+        _, b = heapq.heappop(ready)
+        order.append(b)
+        for u in users[b]:
+            open_needs[u] -= 1
+            if open_needs[u] == 0:
+                heapq.heappush(ready, (members[u][0], u))
+    return [Block(members[b], [int(match[r]) for r in members[b]]) for b in order]
+
+
+def solve_blt(equations, unknowns: ca.SX, known: ca.SX, known_value, *, unknown_names: list[str] | None = None,
+              prefer_tear: set[int] | frozenset = frozenset()) -> BltSolution:
+    """Solve ``equations(unknowns, known) = 0`` for ``unknowns`` (a column of SX symbols) by BLT
+    sorting (module docstring). ``known_value`` (numbers for ``known``: default parameters and a
+    generic state) is the test point at which pivots must be nonzero; ``prefer_tear`` are the
+    indices of unknowns to tear first in an algebraic loop (the state derivatives)."""
+    eqs = list(ca.vertsplit(ca.vertcat(*equations))) if not isinstance(equations, list) else list(equations)
+    n = unknowns.numel()
+    syms = [unknowns[k] for k in range(n)]
+    names = unknown_names or [s.name() for s in syms]
+    if len(eqs) != n:
+        raise ModelicaError(f"{len(eqs)} equations for {n} unknowns")
+    known_value = np.asarray(known_value, float).ravel()
+
+    def label(k):
+        return _label(eqs[k], k)
+
+    def at_test_point(expr: ca.SX) -> np.ndarray:
+        return np.array(ca.Function("at", [known], [expr])(known_value), float)
+
+    inc = _incidence(eqs, unknowns)
+    blocks = _blocks(inc, n, names, label)
+    sol: list = [None] * n
+
+    def substituted(k: int, extra: dict[int, ca.SX] | None = None) -> ca.SX:
+        """Equation k with the solved unknowns it holds replaced by their expressions."""
+        idx = [c for c in inc[k] if sol[c] is not None or (extra and c in extra)]
+        if not idx:
+            return eqs[k]
+        vals = [sol[c] if sol[c] is not None else extra[c] for c in idx]
+        return ca.substitute([eqs[k]], [ca.vertcat(*[syms[c] for c in idx])], [ca.vertcat(*vals)])[0]
+
+    def nonlinear(block: Block, why: str) -> ModelicaError:
+        return ModelicaError(f"a block of {len(block.unknowns)} equations is nonlinear in its own unknowns "
+                             f"({why}); tearing of nonlinear blocks is not supported. Unknowns: "
+                             f"{[names[c] for c in block.unknowns]}; equations: "
+                             f"{[label(r) for r in block.equations]}")
+
+    def affine_solve(k: int, c: int, e: ca.SX, block: Block, open_syms: ca.SX) -> ca.SX | None:
+        """``unknown c`` from equation ``e`` (= equation k substituted); None if its coefficient is
+        zero at the test point."""
+        coef = ca.jacobian(e, syms[c])
+        if ca.depends_on(coef, open_syms):
+            raise nonlinear(block, f"the coefficient of {names[c]} in equation {label(k)} depends on the block's unknowns")
+        if abs(float(at_test_point(coef).item())) <= PIVOT_MIN:
+            return None
+        return -ca.substitute(e, syms[c], ca.SX(0)) / coef
+
+    for block in blocks:
+        if len(block.unknowns) == 1:
+            k, c = block.equations[0], block.unknowns[0]
+            v = affine_solve(k, c, substituted(k), block, syms[c])
+            if v is None:
+                raise ModelicaError(f"equation {label(k)} would define {names[c]}, but its coefficient is zero "
+                                    "at the default parameters and the test state")
+            sol[c] = v
+            continue
+        _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_solve, nonlinear,
+                            at_test_point, prefer_tear, label)
+    return BltSolution(values=sol, blocks=blocks)
+
+
+def _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_solve, nonlinear, at_test_point,
+                        prefer_tear, label):
+    """Tear ``block`` (module docstring, 5.) and solve its residuals, affine in the tears."""
+    U = set(block.unknowns)
+    block_syms = ca.vertcat(*[syms[c] for c in block.unknowns])
+    local: dict[int, ca.SX] = {}  # unknown -> expression in the tears (and the known symbols)
+    tears: list[int] = []
+    open_eq = set(block.equations)
+    open_of = {k: {c for c in inc[k] if c in U} for k in block.equations}
+    while len(local) < len(U):
+        progress = True
+        while progress:
+            progress = False
+            for k in sorted(open_eq):
+                left = open_of[k] - local.keys()
+                if len(left) != 1:
+                    continue
+                (c,) = left
+                v = affine_solve(k, c, substituted(k, local), block, block_syms)
+                if v is None:
+                    continue  # a numerically zero pivot: the equation stays a residual
+                local[c] = v
+                open_eq.discard(k)
+                progress = True
+        if len(local) == len(U):
+            break
+        cand = [c for c in block.unknowns if c not in local]
+        count = {c: sum(c in open_of[k] for k in open_eq) for c in cand}
+        t = max(cand, key=lambda c: (c in prefer_tear, count[c], -c))
+        tears.append(t)
+        local[t] = syms[t]
+    block.tears = tears
+    res_eq = sorted(open_eq)
+    if len(res_eq) != len(tears):  # cannot happen: as many equations as unknowns per block
+        raise ModelicaError(f"tearing left {len(res_eq)} residuals for {len(tears)} tears")
+    if tears:
+        T = ca.vertcat(*[syms[t] for t in tears])
+        r = ca.vertcat(*[substituted(k, local) for k in res_eq])
+        A = ca.jacobian(r, T)
+        if ca.depends_on(A, block_syms):
+            raise nonlinear(block, "the torn residuals are not affine in the tear unknowns "
+                            f"{[names[t] for t in tears]}")
+        b = ca.substitute(r, T, ca.SX.zeros(T.shape))
+        A_num = at_test_point(A)
+        if not np.isfinite(A_num).all() or np.linalg.cond(A_num) > COND_MAX:
+            raise ModelicaError(f"the linear block of {[names[c] for c in block.unknowns]} is singular at the "
+                                f"default parameters and the test state (tears {[names[t] for t in tears]}, "
+                                f"residual equations {[label(k) for k in res_eq]})")
+        t_sol = ca.solve(A, -b)
+        others = [c for c in block.unknowns if c not in tears]
+        vals = ca.substitute([ca.vertcat(*[local[c] for c in others])], [T], [t_sol])[0] if others else None
+        for i, t in enumerate(tears):
+            sol[t] = t_sol[i]
+        for i, c in enumerate(others):
+            sol[c] = vals[i]
+    else:
+        for c in block.unknowns:
+            sol[c] = local[c]
