@@ -48,6 +48,7 @@ class Block:
     equations: list[int]
     unknowns: list[int]
     tears: list[int] = field(default_factory=list)
+    method: str = ""  # of a torn block's linear solve: "ldl" or "qr"
 
 
 @dataclass
@@ -58,6 +59,42 @@ class BltSolution:
     @property
     def largest(self) -> int:
         return max((len(b.unknowns) for b in self.blocks), default=0)
+
+
+def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray) -> tuple[ca.SX, str]:
+    """``A x = rhs`` symbolically. If ``A`` is, up to the order of its columns and the signs of its
+    rows, symmetric positive definite at the test point (a mass matrix: the torn residuals are the
+    joint torque balances, the tears the joint accelerations), by the unrolled LDL^T factorization
+    of sip_physics (as the Python plant solves D qdd = rhs, no pivoting needed); otherwise by
+    CasADi's symbolic QR. The order: the assignment of rows to columns with the largest product
+    of |entries| (``linear_sum_assignment``), which puts the diagonal of a permuted SPD matrix back
+    on the diagonal."""
+    from scipy.optimize import linear_sum_assignment
+
+    from sip_physics.dynamics import cholesky_solve
+
+    n = A_num.shape[0]
+    with np.errstate(divide="ignore"):
+        cost = -np.log(np.abs(A_num))
+    cost[~np.isfinite(cost)] = 1e6  # a zero entry: never on the diagonal unless it must be
+    _, cols = linear_sum_assignment(cost)
+    signs = np.sign(np.diag(A_num[:, cols]))
+    M_num = signs[:, None] * A_num[:, cols]
+    scale = np.max(np.abs(M_num))
+    spd = bool((signs != 0).all()) and np.max(np.abs(M_num - M_num.T)) <= 1e-10 * scale
+    if spd:
+        try:
+            np.linalg.cholesky(M_num)
+        except np.linalg.LinAlgError:
+            spd = False
+    if not spd:
+        return ca.solve(A, rhs), "qr"
+    S = ca.diag(ca.DM(signs))
+    y = cholesky_solve(S @ A[:, [int(c) for c in cols]], S @ rhs)
+    x = [None] * n
+    for i, c in enumerate(cols):
+        x[int(c)] = y[i]
+    return ca.vertcat(*x), "ldl"
 
 
 def _label(eq: ca.SX, k: int, width: int = 90) -> str:
@@ -152,7 +189,7 @@ def solve_blt(equations, unknowns: ca.SX, known: ca.SX, known_value, *, unknown_
     def nonlinear(block: Block, why: str) -> ModelicaError:
         return ModelicaError(f"a block of {len(block.unknowns)} equations is nonlinear in its own unknowns "
                              f"({why}); tearing of nonlinear blocks is not supported. Unknowns: "
-                             f"{[names[c] for c in block.unknowns]}; equations: "
+                             f"{[names[c] for c in sorted(block.unknowns)]}; equations: "
                              f"{[label(r) for r in block.equations]}")
 
     def affine_solve(k: int, c: int, e: ca.SX, block: Block, open_syms: ca.SX) -> ca.SX | None:
@@ -227,7 +264,7 @@ def _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_s
             raise ModelicaError(f"the linear block of {[names[c] for c in block.unknowns]} is singular at the "
                                 f"default parameters and the test state (tears {[names[t] for t in tears]}, "
                                 f"residual equations {[label(k) for k in res_eq]})")
-        t_sol = ca.solve(A, -b)
+        t_sol, block.method = linear_solve(A, -b, A_num)
         others = [c for c in block.unknowns if c not in tears]
         vals = ca.substitute([ca.vertcat(*[local[c] for c in others])], [T], [t_sol])[0] if others else None
         for i, t in enumerate(tears):

@@ -347,7 +347,7 @@ def _plant_from_modelica(fmu_name: str, ref: Component, state_names: dict[str, s
     torn = [b for b in sol.blocks if b.tears]
     sorting = (f"BLT: {len(names)} unknowns in {len(sol.blocks)} blocks, largest {sol.largest}"
                + "".join(f"; a linear block of {len(b.unknowns)} torn at {len(b.tears)} "
-                         f"({', '.join(names[t] for t in b.tears)})" for b in torn))
+                         f"({', '.join(names[t] for t in b.tears)}), solved by {b.method.upper()}" for b in torn))
     z_index = {n: k for k, n in enumerate(dae.z_names)}
     missing_y = [v.name for v in ref.outputs if v.name not in z_index]
     if missing_y:

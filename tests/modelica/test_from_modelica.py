@@ -29,7 +29,7 @@ R0 = np.array([0.7621600689897066, 0.005, 0.0])
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus-modelica")
-    assert main(["build", "--from", "modelica", "--out", str(out), "--quiet"]) == 0
+    assert main(["build", "--from", "modelica", NAME, "--out", str(out), "--quiet"]) == 0
     python_built = build_all(ROOT / "build" / "fmus", names=[NAME])[0]
     return out / f"{NAME}.fmu", python_built
 
