@@ -1,16 +1,25 @@
 """The second build route: plant FMUs from the Modelica package ``modelica/SIPCosim`` (issue 13).
 
-pymoca translates a Modelica model into a CasADi DAE residual ``F(t, x, xdot, z, u, c, p) = 0``.
-This module turns that residual into the explicit ODE ``xdot = f(x, u, p)`` a
-:class:`~fmu_build.contract.Component` needs, by the symbolic elimination a Modelica tool performs
-(each equation that is affine in one unknown with a constant coefficient defines that unknown;
-what remains is the small linear system of the joint accelerations, solved symbolically), and
-gives it the FMU's variable names. ``fmu_build.fmu.build_fmu`` then generates C and packs the
-FMU exactly as for the Python-built plants, so the two routes can be compared call by call.
+pymoca translates a Modelica model into a CasADi DAE residual ``F(t, x, xdot, z, u, c, p) = 0``
+(:func:`translate`, :func:`to_sx`: SX with the Modelica names, parameter bindings resolved).
+:func:`solve_dae` makes it the explicit ODE ``xdot = f(x, u, p)`` a
+:class:`~fmu_build.contract.Component` needs, by the block-lower-triangular sorting a Modelica
+tool performs (:mod:`sip_plants.blt`: matching, strongly connected components, each block solved
+once in topological order; the robot's joint accelerations are one linear block of 246
+equations, torn at the 9 accelerations and solved by LDL^T of the mass matrix). The initial
+equations are sorted the same way (:func:`initial_state`). The ODE gets the FMU's variable
+names, metadata, validity checks and integrator step from the Python-built definition, and
+``fmu_build.fmu.build_fmu`` generates C and packs the FMU exactly as for the Python-built
+plants, so the two routes can be compared call by call (tests/modelica).
 
-Only SphericalPendulumCartesian is built this way (the issue's minimum); the robot models are
-translated and checked in tests/modelica, but this elimination is quadratic in the number of
-unknowns and did not finish for the robot's 480 in 10 minutes, so they have no Modelica route.
+Built this way: SphericalPendulumCartesian, SphericalPendulumRobot, SphericalPendulumRobotElastic
+(:data:`FACTORIES`). Every FMU parameter of the Python definition has a Modelica counterpart:
+by name, except the DH-frame ``com[i,k]``, ``I[i,k]`` of bodies 1-6, which the records
+``Data.Link1..6`` hold in the URDF link frame (``com``, ``inertia``, with the fixed ``rotX``,
+``origin``); the FMU sets those through the inverse of the record's transform
+(:func:`_link_parameters`). ``rotX`` and ``origin`` stay at their defaults (not FMU parameters).
+The Modelica-built FMUs have no hand-written Jacobian: ``build_fmu`` differentiates the sorted
+ODE by CasADi's AD.
 """
 
 from __future__ import annotations
