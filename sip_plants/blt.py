@@ -187,8 +187,9 @@ def solve_blt(equations, unknowns: ca.SX, known: ca.SX, known_value, *, unknown_
         return ca.substitute([eqs[k]], [ca.vertcat(*[syms[c] for c in idx])], [ca.vertcat(*vals)])[0]
 
     def nonlinear(block: Block, why: str) -> ModelicaError:
-        return ModelicaError(f"a block of {len(block.unknowns)} equations is nonlinear in its own unknowns "
-                             f"({why}); tearing of nonlinear blocks is not supported. Unknowns: "
+        what = ("a scalar block" if len(block.unknowns) == 1 else f"a block of {len(block.unknowns)} equations")
+        return ModelicaError(f"{what} is nonlinear in its own unknowns "
+                             f"({why}); nonlinear blocks (Newton iteration, tearing) are not supported. Unknowns: "
                              f"{[names[c] for c in sorted(block.unknowns)]}; equations: "
                              f"{[label(r) for r in block.equations]}")
 

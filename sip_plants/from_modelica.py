@@ -167,7 +167,7 @@ def to_sx(model, name: str = "model") -> DaeSX:
                 raise ModelicaError(f"{name}: parameter {p_names_all[i]} has no default value")
             indep_idx.append(i)
             values[i] = f
-    p = ca.SX.sym("p", len(indep_idx))
+    p = _named([p_names_all[i] for i in indep_idx])
     full = [None] * len(values)
     for k, i in enumerate(indep_idx):
         full[i] = p[k]

@@ -72,7 +72,7 @@ def test_a_nonlinear_block_is_refused_with_its_equations_and_unknowns():
 def test_a_scalar_equation_nonlinear_in_its_unknown_is_refused():
     a = ca.SX.sym("a")
     p = ca.SX.sym("p")
-    with pytest.raises(ModelicaError, match="nonlinear in its own unknowns.*Unknowns: \\['a'\\]"):
+    with pytest.raises(ModelicaError, match="a scalar block is nonlinear in its own unknowns.*Unknowns: \\[.a.\\]"):
         solve_blt([ca.sin(a) - p], a, p, [0.1])
 
 
@@ -121,3 +121,22 @@ def test_a_long_chain_grows_linearly():
             x = 0.5 * x + np.sin(x)
         assert float(f(0.3)[-1]) == pytest.approx(x, rel=1e-14)
     assert counts[400] <= 2.05 * counts[200]
+
+
+def test_a_modelica_model_with_a_nonlinear_loop_is_refused_naming_its_variables(tmp_path):
+    """End to end through pymoca: the message names the Modelica variables and parameters."""
+    from sip_plants import from_modelica as fm
+
+    pkg = tmp_path / "Loop"
+    pkg.mkdir()
+    (pkg / "package.mo").write_text("package Loop\nend Loop;\n")
+    (pkg / "package.order").write_text("Nonlinear\n")
+    (pkg / "Nonlinear.mo").write_text(
+        "within Loop;\nmodel Nonlinear\n  parameter Real c = 2;\n  Real s(start = 0);\n  Real a;\n  Real b;\n"
+        "equation\n  der(s) = a + b;\n  a*b = c;\n  a + b = 3;\nend Nonlinear;\n")
+    dae = fm.to_sx(fm.translate("Loop.Nonlinear", tmp_path), "Nonlinear")
+    with pytest.raises(ModelicaError) as e:
+        fm.solve_dae(dae)
+    msg = str(e.value)
+    assert "a block of 2 equations is nonlinear in its own unknowns" in msg
+    assert "Unknowns: ['a', 'b']" in msg and "((a*b)-c) = 0" in msg and "((a+b)-3) = 0" in msg
