@@ -7,7 +7,9 @@ Prints one JSON object with, per plant, measured in this run:
 - ``build_fmu_s``: C code generation, compile and packing of that definition
   (``fmu_build.fmu.build_fmu(force=True)``), against the Python-built definition's;
 - ``ode_instructions``: ``n_instructions()`` of the CasADi function ``xdot(x, u, p)`` of both,
-  and their ratio; the FMU sizes;
+  and their ratio; ``jacobian_instructions`` the same for the Jacobian d(xdot; y)/d(x; u) the FMU
+  compiles (Modelica: implicit function theorem on the torn block; Python: hand-derived, or
+  AD where the definition has none); the FMU sizes;
 - ``sorting``: the BLT figures (unknowns, blocks, torn blocks and their linear solve).
 
 Usage: ``python benchmarks/bench_modelica.py [NAME ...]`` (default: the three plants).
@@ -38,6 +40,11 @@ def ode_instructions(c) -> int:
     return ca.Function("ode", [c.x, c.u, c.p], [c.xdot]).n_instructions()
 
 
+def jacobian_instructions(c) -> int:
+    jac = c.jacobian if c.jacobian is not None else ca.jacobian(ca.vertcat(c.xdot, c.y), ca.vertcat(c.x, c.u))
+    return ca.Function("jac", [c.x, c.u, c.p], [jac]).n_instructions()
+
+
 def measure(name: str) -> dict:
     t0 = time.perf_counter()
     mo = fm.FACTORIES[name]()
@@ -55,6 +62,9 @@ def measure(name: str) -> dict:
                 "build_fmu_ratio": round((t4 - t3) / (t5 - t4), 2),
                 "fmu_bytes": a.stat().st_size, "python_fmu_bytes": b.stat().st_size}
     n_mo, n_py = ode_instructions(mo), ode_instructions(py)
+    j_mo, j_py = jacobian_instructions(mo), jacobian_instructions(py)
+    out |= {"jacobian_instructions": j_mo, "python_jacobian_instructions": j_py,
+            "jacobian_instructions_ratio": round(j_mo / j_py, 3)}
     out |= {"ode_instructions": n_mo, "python_ode_instructions": n_py, "ode_instructions_ratio": round(n_mo / n_py, 3),
             "sorting": next((s for s in mo.notes if s.startswith("BLT")), "")}
     return out

@@ -49,6 +49,9 @@ class Block:
     unknowns: list[int]
     tears: list[int] = field(default_factory=list)
     method: str = ""  # of a torn block's linear solve: "ldl" or "qr"
+    residual: ca.SX | None = None  # torn block: residuals r(tears, known), affine in the tears
+    tear_values: ca.SX | None = None  # their solution
+    solve: object = None  # B -> A^-1 B with the block's factors
 
 
 @dataclass
@@ -56,22 +59,52 @@ class BltSolution:
     values: list  # unknown index -> SX expression of the known symbols
     blocks: list[Block]  # in solution order
 
+    torn_deps: list = field(default_factory=list)  # unknown -> indices (into blocks) of the torn blocks it needs
+    known: ca.SX | None = None
+    syms: list = field(default_factory=list)
+
     @property
     def largest(self) -> int:
         return max((len(b.unknowns) for b in self.blocks), default=0)
 
+    def jacobian(self, rows: list[int], wrt: ca.SX) -> ca.SX | None:
+        """d values[rows] / d wrt (``wrt``: entries of the known symbols), without
+        differentiating through a torn block's factorization: a tear t of a block with residual
+        r(t, known) = 0 has dt/dwrt = -A^-1 dr/dwrt (implicit function theorem, with the block's
+        own factors), the rows that need no torn block are differentiated directly. None if a
+        row needs a torn block other than as its tear, or a torn block needs another one (not
+        implemented: chains of torn blocks)."""
+        out = []
+        cache: dict[int, ca.SX] = {}
+        for k in rows:
+            deps = self.torn_deps[k]
+            if not deps:
+                out.append(ca.jacobian(self.values[k], wrt))
+                continue
+            (b,) = deps if len(deps) == 1 else (None,)
+            block = self.blocks[b] if b is not None else None
+            if block is None or k not in block.tears:
+                return None
+            if b not in cache:
+                T = ca.vertcat(*[self.syms[t] for t in block.tears])
+                dr = ca.substitute(ca.jacobian(block.residual, wrt), T, block.tear_values)
+                cache[b] = -block.solve(dr)
+            out.append(cache[b][block.tears.index(k), :])
+        return ca.vertcat(*out)
 
-def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray) -> tuple[ca.SX, str]:
+
+def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray):
     """``A x = rhs`` symbolically. If ``A`` is, up to the order of its columns and the signs of its
     rows, symmetric positive definite at the test point (a mass matrix: the torn residuals are the
     joint torque balances, the tears the joint accelerations), by the unrolled LDL^T factorization
     of sip_physics (as the Python plant solves D qdd = rhs, no pivoting needed); otherwise by
     CasADi's symbolic QR. The order: the assignment of rows to columns with the largest product
     of |entries| (``linear_sum_assignment``), which puts the diagonal of a permuted SPD matrix back
-    on the diagonal."""
+    on the diagonal. Returns (x, "ldl" or "qr", a function that solves ``A X = B`` for a matrix
+    ``B`` with the same factors)."""
     from scipy.optimize import linear_sum_assignment
 
-    from sip_physics.dynamics import cholesky_solve
+    from sip_physics.dynamics import ldl_factors
 
     n = A_num.shape[0]
     with np.errstate(divide="ignore"):
@@ -88,13 +121,27 @@ def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray) -> tuple[ca.SX, str]:
         except np.linalg.LinAlgError:
             spd = False
     if not spd:
-        return ca.solve(A, rhs), "qr"
+        return ca.solve(A, rhs), "qr", lambda B: ca.solve(A, B)
     S = ca.diag(ca.DM(signs))
-    y = cholesky_solve(S @ A[:, [int(c) for c in cols]], S @ rhs)
-    x = [None] * n
-    for i, c in enumerate(cols):
-        x[int(c)] = y[i]
-    return ca.vertcat(*x), "ldl"
+    L, Dg = ldl_factors(S @ A[:, [int(c) for c in cols]])
+    perm = [int(c) for c in cols]
+
+    def solve(B: ca.SX) -> ca.SX:
+        """A X = B with the factors above (shared by every right-hand side)."""
+        SB = S @ B
+        out = ca.SX(n, B.shape[1])
+        for j in range(B.shape[1]):
+            y = [None] * n
+            for i in range(n):
+                y[i] = SB[i, j] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))
+            x = [None] * n
+            for i in reversed(range(n)):
+                x[i] = y[i] / Dg[i] - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
+            for i in range(n):
+                out[perm[i], j] = x[i]
+        return out
+
+    return solve(rhs), "ldl", solve
 
 
 def _label(eq: ca.SX, k: int, width: int = 90) -> str:
@@ -214,7 +261,17 @@ def solve_blt(equations, unknowns: ca.SX, known: ca.SX, known_value, *, unknown_
             continue
         _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_solve, nonlinear,
                             at_test_point, prefer_tear, label)
-    return BltSolution(values=sol, blocks=blocks)
+    block_of = {c: b for b, blk in enumerate(blocks) for c in blk.unknowns}
+    torn_deps: list = [None] * n
+    for b, blk in enumerate(blocks):  # topological order: what a block needs is known already
+        deps = {b} if blk.tears else set()
+        for k in blk.equations:
+            for c in inc[k]:
+                if block_of[c] != b:
+                    deps |= torn_deps[c]
+        for c in blk.unknowns:
+            torn_deps[c] = frozenset(deps)
+    return BltSolution(values=sol, blocks=blocks, torn_deps=torn_deps, known=known, syms=syms)
 
 
 def _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_solve, nonlinear, at_test_point,
@@ -265,7 +322,8 @@ def _solve_linear_block(block, eqs, syms, names, inc, sol, substituted, affine_s
             raise ModelicaError(f"the linear block of {[names[c] for c in block.unknowns]} is singular at the "
                                 f"default parameters and the test state (tears {[names[t] for t in tears]}, "
                                 f"residual equations {[label(k) for k in res_eq]})")
-        t_sol, block.method = linear_solve(A, -b, A_num)
+        t_sol, block.method, block.solve = linear_solve(A, -b, A_num)
+        block.residual, block.tear_values = r, t_sol
         others = [c for c in block.unknowns if c not in tears]
         vals = ca.substitute([ca.vertcat(*[local[c] for c in others])], [T], [t_sol])[0] if others else None
         for i, t in enumerate(tears):

@@ -402,7 +402,16 @@ def _plant_from_modelica(fmu_name: str, ref: Component, state_names: dict[str, s
         raise ModelicaError(f"{fmu_name}: the Modelica model has no parameters for the FMU parameters {missing}")
     args = [dae.x, dae.u, dae.p]
     vals = [ca.vertcat(*x_mo), ca.vertcat(*u_mo), ca.vertcat(*p_mo)]
+    # the exact Jacobian d(xdot; y)/d(x; u) by the implicit function theorem on the torn block
+    # (sip_plants.blt.BltSolution.jacobian): not by AD through the block's LDL^T factors, which
+    # gave 11 times the generated C (3.3 MB) and 3 times the Python plant's build time
+    rows = list(range(nx)) + [nx + z_index[v.name] for v in ref.outputs]
+    jac = sol.jacobian(rows, ca.vertcat(dae.x, dae.u))
     xdot_fmu, y_fmu, x0_fmu = ca.substitute([xdot, y, x0], args, vals)
+    if jac is not None:
+        jac = ca.substitute([jac], args, vals)[0]
+        cols = x_order + [nx + i for i in u_order]
+        jac = jac[x_order + list(range(nx, jac.shape[0])), cols]
     xdot_fmu = ca.vertcat(*[xdot_fmu[i] for i in x_order])
     x0_fmu = ca.vertcat(*[x0_fmu[i] for i in x_order])
     # the FMU computes x0 from its parameters: the inputs are at their start values (the
@@ -418,7 +427,7 @@ def _plant_from_modelica(fmu_name: str, ref: Component, state_names: dict[str, s
         name=ref.name, description=ref.description + " (built from modelica/SIPCosim through pymoca)",
         x=x, u=u, p=p, xdot=xdot_fmu, y=y_fmu, x0=x0_fmu, states=ref.states, inputs=ref.inputs,
         outputs=ref.outputs, parameters=params, state_is_output=ref.state_is_output, checks=checks,
-        h_int=ref.h_int, notes=list(ref.notes) + [sorting] + ([note] if note else []))
+        h_int=ref.h_int, jacobian=jac, notes=list(ref.notes) + [sorting] + ([note] if note else []))
 
 
 def cartesian_plant_from_modelica(folder: Path | None = None) -> Component:
