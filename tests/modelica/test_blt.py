@@ -54,6 +54,13 @@ def test_an_algebraic_loop_is_one_linear_block_torn_and_solved():
         xs = np.linalg.solve(A, [pv, 1, 4])
         got = evaluate(sol, ca.vertcat(p, q), [pv, qv])
         assert got == pytest.approx(np.r_[xs, xs[0] * xs[2]], rel=1e-13)
+        # implicit-function Jacobian of the tears (x3) and of an unknown without a torn block
+        # against the derivative of the numpy solution: dx/dp = A^-1 e1, dx/dq = -A^-1 dA/dq x
+        dA_dq = np.array([[0, 1, 0], [0, 0, 0], [0, 0, 2 * qv]])
+        dx = np.c_[np.linalg.solve(A, [1, 0, 0]), -np.linalg.solve(A, dA_dq @ xs)]
+        jac = sol.jacobian([2], ca.vertcat(p, q))
+        assert np.array(ca.Function("j", [p, q], [jac])(pv, qv)) == pytest.approx(dx[2:3], rel=1e-13)
+    assert sol.jacobian([3], ca.vertcat(p, q)) is None  # w needs the block other than as a tear
 
 
 def test_a_nonlinear_block_is_refused_with_its_equations_and_unknowns():

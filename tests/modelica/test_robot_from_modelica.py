@@ -2,7 +2,8 @@
 Python-built plants of sip_plants.plants, which tests/model checks against the thesis's
 Lagrangian matrices and Pinocchio.
 
-- the CasADi definitions: xdot, the output r and x0 at 20 random states, inputs and parameters
+- the CasADi definitions: xdot, the output r, the Jacobian d(xdot; r)/d(x; u) (the Python
+  plants' is hand-derived, sip_physics/dynamics_derivatives) and x0 at 20 random states, inputs and parameters
   perturbed by up to 10 % (every FMU parameter, including the DH-frame inertial data of bodies
   1-6 that the factory maps onto the records' URDF-frame data), to 1e-9 relative;
 - the rigid robot's FMU (cosim build --from modelica SphericalPendulumRobot), driven through
@@ -71,16 +72,17 @@ def test_definition_equals_the_python_plant(definitions, name):
     names = [v.name for v in py.parameters]
     # defaults: .mo values (the DH-frame inertial data evaluated by the records) = TOML values
     assert np.array([v.start for v in mo.parameters]) == pytest.approx(p0, rel=1e-15, abs=1e-300)
-    fa = ca.Function("mo", [mo.x, mo.u, mo.p], [mo.xdot, mo.y])
-    fb = ca.Function("py", [py.x, py.u, py.p], [py.xdot, py.y])
+    # the Jacobians: Modelica's by the implicit function theorem, Python's hand-derived
+    fa = ca.Function("mo", [mo.x, mo.u, mo.p], [mo.xdot, mo.y, mo.jacobian])
+    fb = ca.Function("py", [py.x, py.u, py.p], [py.xdot, py.y, py.jacobian])
     rng = np.random.default_rng(13)
-    worst = [0.0, 0.0]
+    worst = [0.0, 0.0, 0.0]
     for _ in range(20):
         x, u, p = random_point(rng, mo.x.numel(), mo.u.numel(), names, p0)
         for k, (a, b) in enumerate(zip(fa(x, u, p), fb(x, u, p))):
             worst[k] = max(worst[k], rel_err(a, b))
-    print(f"{name}: max relative error xdot {worst[0]:.1e}, r {worst[1]:.1e}")
-    assert worst[0] < REL and worst[1] < REL
+    print(f"{name}: max relative error xdot {worst[0]:.1e}, r {worst[1]:.1e}, Jacobian {worst[2]:.1e}")
+    assert max(worst) < REL
     # a derivative wrong by 1e-6 would be seen
     assert rel_err(np.array(fa(x, u, p)[0]) * (1 + 1e-6), fb(x, u, p)[0]) > 10 * REL
 
