@@ -42,7 +42,7 @@ def ode_instructions(c) -> int:
 
 def jacobian_instructions(c) -> int:
     jac = c.jacobian if c.jacobian is not None else ca.jacobian(ca.vertcat(c.xdot, c.y), ca.vertcat(c.x, c.u))
-    return ca.Function("jac", [c.x, c.u, c.p], [jac]).n_instructions()
+    return ca.Function("jacobian", [c.x, c.u, c.p], [jac]).n_instructions()
 
 
 def measure(name: str) -> dict:
