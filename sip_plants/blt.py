@@ -21,6 +21,9 @@
    the torn unknowns are the recursive Newton-Euler pass). A block that is nonlinear in its own
    unknowns is refused with its equations and unknowns named.
 
+:meth:`BltSolution.jacobian` differentiates the solution without differentiating through a
+torn block's factorization: ``dt/dk = -A^-1 dr/dk`` with the block's own factors.
+
 Only equations and unknowns as SX are needed: :mod:`sip_plants.from_modelica` feeds it
 pymoca's DAE residual.
 """

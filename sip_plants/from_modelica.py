@@ -18,8 +18,10 @@ by name, except the DH-frame ``com[i,k]``, ``I[i,k]`` of bodies 1-6, which the r
 ``Data.Link1..6`` hold in the URDF link frame (``com``, ``inertia``, with the fixed ``rotX``,
 ``origin``); the FMU sets those through the inverse of the record's transform
 (:func:`_link_parameters`). ``rotX`` and ``origin`` stay at their defaults (not FMU parameters).
-The Modelica-built FMUs have no hand-written Jacobian: ``build_fmu`` differentiates the sorted
-ODE by CasADi's AD.
+The exact Jacobian d(xdot; y)/d(x; u) the FMU compiles comes from the sorting too
+(:meth:`sip_plants.blt.BltSolution.jacobian`): the rows that need no torn block by CasADi's AD,
+the joint accelerations by the implicit function theorem on the torn block's residual, with the
+block's own LDL^T factors (AD through the factorization gave 3 times the instructions).
 """
 
 from __future__ import annotations
@@ -467,8 +469,10 @@ FACTORIES: dict[str, Callable[[], Component]] = {
 
 
 def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[str], None] | None = None,
-                        names: list[str] | None = None) -> list[Path]:
-    """``cosim build --from modelica``: the plant FMUs that have a Modelica build route."""
+                        names: list[str] | None = None, opt_level: str = "-O2") -> list[Path]:
+    """``cosim build --from modelica``: the plant FMUs that have a Modelica build route
+    (``opt_level``: the C compiler's, as for ``fmu_build.fmu.build_fmu``; the tests' quick
+    build uses -O0, whose results are the same: the runtime is compiled without fast-math)."""
     import time
 
     from fmu_build.fmu import build_fmu
@@ -482,7 +486,7 @@ def build_from_modelica(out: Path, *, force: bool = False, progress: Callable[[s
         t0 = time.perf_counter()
         defn = FACTORIES[n]()
         t1 = time.perf_counter()
-        paths.append(build_fmu(defn, Path(out), force=force))
+        paths.append(build_fmu(defn, Path(out), force=force, opt_level=opt_level))
         if progress:
             sorting = next((s for s in defn.notes if s.startswith("BLT")), "")
             progress(f"{n} (from {MODELS[n]} via pymoca; {sorting}): translation and sorting {t1 - t0:.1f} s, "

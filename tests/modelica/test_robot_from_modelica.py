@@ -6,10 +6,10 @@ Lagrangian matrices and Pinocchio.
   plants' is hand-derived, sip_physics/dynamics_derivatives) and x0 at 20 random states, inputs and parameters
   perturbed by up to 10 % (every FMU parameter, including the DH-frame inertial data of bodies
   1-6 that the factory maps onto the records' URDF-frame data), to 1e-9 relative;
-- the rigid robot's FMU (cosim build --from modelica SphericalPendulumRobot), driven through
-  fmpy's fmi2GetDerivatives with perturbed parameters, and a 0.3 s fmpy simulate_fmu, against the
-  Python-built FMU;
-- the elastic robot's FMU the same way, under ``-m slow`` (its build takes another 30 s).
+- the rigid robot's FMU (the route of cosim build --from modelica, compiled at -O0 to save 35 s),
+  driven through fmpy's fmi2GetDerivatives with perturbed parameters, and a 0.3 s fmpy
+  simulate_fmu, against the Python-built FMU;
+- both robots' FMUs built by the command itself (-O2, 40 s each) the same way, under ``-m slow``.
 """
 
 from __future__ import annotations
@@ -120,20 +120,15 @@ def test_initial_state_elastic_holds_the_links_at_rest(definitions):
 # ---------------------------------------------------------------------------------- FMUs
 
 
-def build(name: str, tmp_path_factory) -> tuple[Path, Path]:
+def build(name: str, tmp_path_factory, quick: bool = False) -> tuple[Path, Path]:
+    """(Modelica-built, Python-built) FMU. ``quick``: compiled at -O0 (3 s instead of 40 s; the
+    same numbers, the runtime has no fast-math); else by the command ``cosim build --from modelica``."""
     out = tmp_path_factory.mktemp("fmus-modelica")
-    assert main(["build", "--from", "modelica", name, "--out", str(out), "--quiet"]) == 0
+    if quick:
+        fm.build_from_modelica(out, names=[name], opt_level="-O0")
+    else:
+        assert main(["build", "--from", "modelica", name, "--out", str(out), "--quiet"]) == 0
     return out / f"{name}.fmu", build_all(ROOT / "build" / "fmus", names=[name])[0]
-
-
-@pytest.fixture(scope="module")
-def rigid_fmus(tmp_path_factory):
-    return build("SphericalPendulumRobot", tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def elastic_fmus(tmp_path_factory):
-    return build("SphericalPendulumRobotElastic", tmp_path_factory)
 
 
 class Me:
@@ -200,10 +195,11 @@ def check_fmus(mo_path: Path, py_path: Path):
     assert np.max(np.abs(qa - qb)) < 1e-9
 
 
-def test_rigid_fmu_equals_the_python_built_fmu(rigid_fmus):
-    check_fmus(*rigid_fmus)
+def test_rigid_fmu_equals_the_python_built_fmu(tmp_path_factory):
+    check_fmus(*build("SphericalPendulumRobot", tmp_path_factory, quick=True))
 
 
 @pytest.mark.slow
-def test_elastic_fmu_equals_the_python_built_fmu(elastic_fmus):
-    check_fmus(*elastic_fmus)
+@pytest.mark.parametrize("name", list(PYTHON))
+def test_fmu_built_by_the_command_equals_the_python_built_fmu(tmp_path_factory, name):
+    check_fmus(*build(name, tmp_path_factory))
