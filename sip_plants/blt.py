@@ -16,10 +16,12 @@
 5. a larger block must be linear in its unknowns. It is *torn*: tear unknowns (state
    derivatives first, then the unknown held by most open equations) are taken as known until
    every other unknown of the block follows from one equation with one open unknown; the left
-   equations are the residuals, affine in the tears, ``A t + b = 0``, solved by ``ca.solve``
-   (for the robot: the 9 joint accelerations, ``A`` is the mass matrix up to order and sign,
-   the torn unknowns are the recursive Newton-Euler pass). A block that is nonlinear in its own
-   unknowns is refused with its equations and unknowns named.
+   equations are the residuals, affine in the tears, ``A t + b = 0`` (for the robot: the 9 joint
+   accelerations, ``A`` is the mass matrix up to order and sign, the torn unknowns are the
+   recursive Newton-Euler pass). :func:`linear_solve` solves it by LDL^T where ``A`` is a
+   permuted symmetric positive definite matrix at the test point, else by CasADi's symbolic QR;
+   a singular ``A`` at the test point is refused. A block that is nonlinear in its own unknowns
+   is refused with its equations and unknowns named.
 
 :meth:`BltSolution.jacobian` differentiates the solution without differentiating through a
 torn block's factorization: ``dt/dk = -A^-1 dr/dk`` with the block's own factors.
@@ -210,7 +212,7 @@ def solve_blt(equations, unknowns: ca.SX, known: ca.SX, known_value, *, unknown_
     sorting (module docstring). ``known_value`` (numbers for ``known``: default parameters and a
     generic state) is the test point at which pivots must be nonzero; ``prefer_tear`` are the
     indices of unknowns to tear first in an algebraic loop (the state derivatives)."""
-    eqs = list(ca.vertsplit(ca.vertcat(*equations))) if not isinstance(equations, list) else list(equations)
+    eqs = list(equations) if isinstance(equations, (list, tuple)) else list(ca.vertsplit(equations))
     n = unknowns.numel()
     syms = [unknowns[k] for k in range(n)]
     names = unknown_names or [s.name() for s in syms]
