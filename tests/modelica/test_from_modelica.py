@@ -29,7 +29,7 @@ R0 = np.array([0.7621600689897066, 0.005, 0.0])
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus-modelica")
-    assert main(["build", "--from", "modelica", "--out", str(out), "--quiet"]) == 0
+    assert main(["build", "--from", "modelica", NAME, "--out", str(out), "--quiet"]) == 0
     python_built = build_all(ROOT / "build" / "fmus", names=[NAME])[0]
     return out / f"{NAME}.fmu", python_built
 
@@ -106,3 +106,11 @@ def test_cli_reports_a_missing_modelica_source(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cosim build: modelica/SIPCosim/package.mo not found" in err
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_cli_names_the_fmus_that_have_a_modelica_route(tmp_path, capsys):
+    assert main(["build", "--from", "modelica", "Sensors", "--out", str(tmp_path), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert ("cosim build: no Modelica build route for ['Sensors']; available: ['SphericalPendulumCartesian', "
+            "'SphericalPendulumRobot', 'SphericalPendulumRobotElastic']") in err
+    assert not list(tmp_path.iterdir())
