@@ -291,6 +291,10 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
     if source == "modelica" and fmi_version != 2:
         print(f"{prog}: --from modelica builds FMI 2.0 FMUs only; drop --fmi 3", file=sys.stderr)
         return 2
+    if names:  # a mistyped name is a usage error, with the names of the route and a suggestion
+        rc = _check_fmu_names(names, source, prog)
+        if rc:
+            return rc
     if source == "modelica":
         from sip_plants.from_modelica import build_from_modelica
 
@@ -318,6 +322,23 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
             raise KeyboardInterrupt from e
         print(f"{prog}: {e}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _check_fmu_names(names: list[str], source: str, prog: str) -> int:
+    from .scenario_schema import suggest
+
+    if source == "modelica":
+        from sip_plants.from_modelica import FACTORIES as known
+    else:
+        from fmu_catalog.build import FMU_NAMES as known
+    for n in names:
+        if n not in known:
+            hint = suggest(n, known)
+            who = "--from modelica builds" if source == "modelica" else "the project builds"
+            print(f"{prog}: unknown FMU {n!r}{'; ' + hint if hint else ''}; {who} "
+                  f"{', '.join(known)}", file=sys.stderr)
+            return 2
     return 0
 
 

@@ -464,3 +464,18 @@ def test_build_into_a_file_names_the_problem(tmp_path, capsys):
     assert capsys.readouterr().err == f"cosim build: {f} is a file, not a folder for the FMUs; choose another --out\n"
     assert commands.build(str(f / "x")) == 1
     assert capsys.readouterr().err == f"cosim build: cannot create the FMU folder {f / 'x'}: Not a directory\n"
+
+
+@pytest.mark.parametrize("source, typo, meant", [("python", "Sensor", "Sensors"),
+                                                 ("modelica", "SphericalPendulumRobotElastc",
+                                                  "SphericalPendulumRobotElastic")])
+def test_a_mistyped_fmu_name_is_a_usage_error_with_a_suggestion(tmp_path, capsys, source, typo,
+                                                                 meant):
+    """`cosim build NAME`: an unknown name builds nothing, exits 2 and suggests the close one."""
+    from cosim.cli import main
+
+    out = tmp_path / "out"
+    assert main(["build", typo, "--from", source, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"unknown FMU {typo!r}" in err and f'did you mean "{meant}"' in err
+    assert not out.exists()
