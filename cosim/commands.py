@@ -334,9 +334,12 @@ def _check_fmu_names(names: list[str], source: str, prog: str) -> int:
         from fmu_catalog.build import FMU_NAMES as known
     for n in names:
         if n not in known:
+            from fmu_catalog.build import FMU_NAMES
+
+            what = "has no Modelica build route" if n in FMU_NAMES else "is not an FMU of the project"
             hint = suggest(n, known)
             who = "--from modelica builds" if source == "modelica" else "the project builds"
-            print(f"{prog}: unknown FMU {n!r}{'; ' + hint if hint else ''}; {who} "
+            print(f"{prog}: {n!r} {what}{'; ' + hint if hint else ''}; {who} "
                   f"{', '.join(known)}", file=sys.stderr)
             return 2
     return 0

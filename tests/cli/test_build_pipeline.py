@@ -477,5 +477,5 @@ def test_a_mistyped_fmu_name_is_a_usage_error_with_a_suggestion(tmp_path, capsys
     out = tmp_path / "out"
     assert main(["build", typo, "--from", source, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert f"unknown FMU {typo!r}" in err and f'did you mean "{meant}"' in err
+    assert f"{typo!r} is not an FMU of the project" in err and f'did you mean "{meant}"' in err
     assert not out.exists()

@@ -109,8 +109,8 @@ def test_cli_reports_a_missing_modelica_source(monkeypatch, tmp_path, capsys):
 
 
 def test_cli_names_the_fmus_that_have_a_modelica_route(tmp_path, capsys):
-    assert main(["build", "--from", "modelica", "Sensors", "--out", str(tmp_path), "--quiet"]) == 1
+    assert main(["build", "--from", "modelica", "Sensors", "--out", str(tmp_path), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert ("cosim build: no Modelica build route for ['Sensors']; available: ['SphericalPendulumCartesian', "
-            "'SphericalPendulumRobot', 'SphericalPendulumRobotElastic']") in err
+    assert ("cosim build: 'Sensors' has no Modelica build route; --from modelica builds "
+            "SphericalPendulumCartesian, SphericalPendulumRobot, SphericalPendulumRobotElastic") in err
     assert not list(tmp_path.iterdir())
