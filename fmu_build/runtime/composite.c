@@ -229,8 +229,16 @@ int cx_get_real(rt_instance* S, unsigned vr, double* value) {
 int cx_do_step(rt_instance* S, double t0, double H) {
     cx_private* P = priv(S);
     double r = H / S->h, tk;
-    long long j, n = (long long)floor(r + 0.5);
+    long long j, n;
     int k;
+    /* the cap is answered before any work, as the core's sample() does; it also keeps
+     * floor(r + 0.5) inside long long (H = 1e308 with Ts = 1 ms gives r = inf) */
+    if (!(r < (double)RT_MAX_SAMPLES + 0.5)) {
+        LOG_ERR(S, "communication step %g s needs %.3g fused steps of Ts = %g s, more than the "
+                "cap of %d per step: refused (use shorter steps)", H, r, S->h, RT_MAX_SAMPLES);
+        return RT_ERROR;
+    }
+    n = (long long)floor(r + 0.5);
     if (n < 1 || fabs(r - (double)n) > 1e-9 * (double)n) {
         LOG_ERR(S, "communication step %g s is not a multiple of the fused step Ts = %g s", H,
                 S->h);

@@ -109,6 +109,15 @@ WRAP(FN_FWD)
 WRAP(FN_UPDATE)
 #endif
 
+/* Without wrapped functions (a fused FMU, cosim export --fmu: its components' functions are
+ * not counted) evals_in_call stays 0, so a failed step is checked for its roll-back always. */
+#if defined(FN_ODE) || defined(FN_OUT) || defined(FN_X0) || defined(FN_CHECKS) || \
+    defined(FN_FWD) || defined(FN_UPDATE)
+#define COUNTED 1
+#else
+#define COUNTED 0
+#endif
+
 /* ------------------------------------------------------------------ callbacks */
 
 static long long outstanding_allocs;
@@ -819,7 +828,7 @@ static void op_do_step(seq* q) {
     } else {
         fmi2Real last = 0.0;
         q->failed_steps++;
-        if (n && evals_in_call > 0) { /* the step started: it must have been rolled back */
+        if (n && (evals_in_call > 0 || !COUNTED)) { /* started: it must have been rolled back */
             BEGIN_CALL("fmi2GetRealStatus");
             s = fmi2GetRealStatus(q->c, fmi2LastSuccessfulTime, &last);
             status_seen(q, s);

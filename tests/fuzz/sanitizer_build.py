@@ -33,7 +33,9 @@ SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-r
 CFLAGS = ["-std=c99", "-g", "-fno-omit-frame-pointer", "-Wall", *SANITIZE]
 # The runtime and API layer at -O1 (they run the most, e.g. the data-table CRC); the harness and
 # the large straight-line CasADi files at -O0, which compiles them about 8 times faster.
-RUNTIME_FILES = {"runtime.c", "fmi2.c"}
+# A fused FMU (cosim export --fmu) compiles its API layer through fused_fmi2.c / fused_fmi3.c
+# and adds the composite layer: the same rank.
+RUNTIME_FILES = {"runtime.c", "fmi2.c", "fmi3.c", "fused_fmi2.c", "fused_fmi3.c", "composite.c"}
 # Runtime options: report and stop at the first finding, leaks included; exit codes that the
 # harness itself never uses.
 SANITIZER_ENV = {
@@ -77,6 +79,20 @@ def model_functions(model_c: str) -> dict[str, str]:
     return {slot: name for slot, name in zip(FUNCTION_SLOTS, slots) if name != "0"}
 
 
+_ADD_LIBRARY = re.compile(r"add_library\(\s*\S+\s+SHARED\s+([^)]*)\)")
+
+
+def shipped_c_files(src: Path) -> list[Path]:
+    """The C files the FMU's shipped CMakeLists.txt compiles (a fused FMU ships fmi2.c or
+    fmi3.c, which only its fused_fmi*.c includes, and no model.c); every *.c if it has none."""
+    cmake = src / "CMakeLists.txt"
+    if cmake.exists():
+        m = _ADD_LIBRARY.search(cmake.read_text())
+        if m:
+            return [src / n for n in m[1].split()]
+    return sorted(src.glob("*.c"))
+
+
 def _digest(paths: list[Path], extra: str) -> str:
     h = hashlib.sha256(extra.encode())
     for p in sorted(paths):
@@ -113,14 +129,16 @@ def build(fmu: Path, runtime_dir: Path | None = None, cache: Path = CACHE,
     final = cache / f"{name}-{key}"
     exe = final / "harness"
     if not exe.exists():
-        funcs = {} if fmi3 else model_functions((src / "model.c").read_text())
+        # a fused FMU's composite table has no functions (its components' are not counted)
+        funcs = {} if fmi3 or not (src / "model.c").exists() else \
+            model_functions((src / "model.c").read_text())
         defines = [f"-DFN_{slot.upper()}={fn}" for slot, fn in funcs.items()]
         wraps = [f"-Wl,--wrap={fn}" for fn in funcs.values()]
         objs, procs = [], []
-        c_files = sorted(src.glob("*.c")) + [harness]
+        c_files = shipped_c_files(src) + [harness]
         for c in c_files:
             obj = staging / (c.stem + ".o")
-            opt = "-O1" if c.name in RUNTIME_FILES or c.name == "fmi3.c" else "-O0"
+            opt = "-O1" if c.name in RUNTIME_FILES else "-O0"
             cmd = [gcc, "-c", *CFLAGS, opt, "-I", str(src), *defines, str(c), "-o", str(obj)]
             procs.append((c, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                               text=True)))

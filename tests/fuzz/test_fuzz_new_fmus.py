@@ -1,0 +1,166 @@
+"""Sanitizer fuzz tests of the FMUs added with `cosim export --fmu` and `cosim build --from
+modelica`: the fused FMUs (fmu_build/runtime/composite.c over fmi2.c or fmi3.c, the generated
+fused_model.c of cosim/export/fused.py) and the Modelica-built plants (sip_plants/from_modelica.py,
+sip_plants/blt.py).
+
+Each FMU's shipped sources, as its sources/CMakeLists.txt lists them (a fused FMU ships fmi2.c
+or fmi3.c, which only fused_fmi2.c / fused_fmi3.c include), are compiled with the harnesses
+fmi2_harness.c / fmi3_harness.c under -fsanitize=address,undefined, no recovery
+(sanitizer_build.py), and driven with seeded random call sequences. Asserted as in
+test_fuzz_fmi2.py / test_fuzz_fmi3.py: no sanitizer report or leak, statuses in range, an error
+always with a logged message, no non-finite value with OK, a failed step leaves time and states
+unchanged (FMI 2), and the statistics show steps, restored/deserialized FMU states, gets and sets.
+The fused FMUs' component functions are not wrapped, so their work is not counted (the step cap
+is tested directly, test_fused_step_cap_is_answered_before_the_work).
+
+Default run: the FMI 3.0 fused controller subset (sensors, swingup, cascade, supervisor).
+Under -m slow: both fused loops and controllers in FMI 2.0 and 3.0 and the three Modelica plants.
+A failing sequence prints its seed; replay it with ``python tests/fuzz/sanitizer_build.py
+<FMU> --trace <seed>`` (FMI 2) or the FMI 3 harness as test_fuzz_fmi3.py says.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from sanitizer_build import HARNESS_C, HARNESS_FMI3_C, build, find_gcc, sanitizer_report  # noqa: E402
+
+GCC = find_gcc()
+pytestmark = pytest.mark.skipif(
+    GCC is None, reason="gcc with -fsanitize=address,undefined (libasan, libubsan) is not available")
+ROOT = Path(__file__).resolve().parents[2]
+FMU_DIR = ROOT / "build" / "fmus"
+SCENARIO = "thesis-stabilization"
+CONTROLLERS = ["sensors", "swingup", "cascade", "supervisor"]
+MODELS = ["SphericalPendulumRobot", "Sensors", "SwingUpLQR", "CascadeStabilizer", "Supervisor",
+          "Disturbance"]
+# (name, --only, FMI version)
+FUSED = {"controller3": (CONTROLLERS, 3), "controller": (CONTROLLERS, 2),
+         "loop3": (None, 3), "loop": (None, 2)}
+MODELICA = ["SphericalPendulumCartesian", "SphericalPendulumRobot", "SphericalPendulumRobotElastic"]
+TIMEOUT = 3000  # s: a hang detector only
+
+
+@pytest.fixture(scope="module")
+def resolved():
+    from cosim.scenario import load_scenario, resolve
+    from fmu_catalog.build import build_all
+
+    build_all(FMU_DIR, names=MODELS)  # no-op when current (hash stamps)
+    return resolve(load_scenario(SCENARIO), fmu_dir=FMU_DIR)
+
+
+@pytest.fixture(scope="module")
+def fused(resolved, tmp_path_factory):
+    """name -> the fused FMU, built once at -O0 (the harness compiles its own sources)."""
+    from cosim.export.fused import build_fused
+
+    out, built = tmp_path_factory.mktemp("fused"), {}
+
+    def get(name: str) -> Path:
+        if name not in built:
+            only, version = FUSED[name]
+            built[name] = build_fused(resolved, out / f"{name}.fmu", only=only,
+                                      fmi_version=version, opt_level="-O0")
+        return built[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def modelica_fmus(tmp_path_factory) -> Path:
+    from sip_plants.from_modelica import build_from_modelica
+
+    out = tmp_path_factory.mktemp("fmus-modelica")
+    build_from_modelica(out, opt_level="-O0")
+    return out
+
+
+def fuzz_fmi3(fmu: Path, seed: int, n: int) -> dict:
+    r = build(fmu, gcc=GCC, harness=HARNESS_FMI3_C).run("fuzz", str(seed), str(n), timeout=TIMEOUT)
+    assert not sanitizer_report(r.stderr), r.stderr[-4000:]
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    stats = json.loads(r.stdout.strip().splitlines()[-1])
+    # steps, deserialized states, gets and sets that succeeded, and refused calls
+    assert stats["ok_doStep"] >= n // 20 and stats["ok_deserialize"] >= n // 50, stats
+    assert stats["ok_getFloat64"] >= n // 20, stats
+    assert stats["ok"] < stats["calls"], stats
+    return stats
+
+
+def fuzz_fmi2(fmu: Path, seed: int, n: int, model_exchange: bool) -> dict:
+    r = build(fmu, gcc=GCC, harness=HARNESS_C).run("fuzz", str(seed), str(n), timeout=TIMEOUT)
+    assert not sanitizer_report(r.stderr), r.stderr[-4000:]
+    assert r.returncode != 3, r.stderr[-3000:]
+    assert r.returncode == 0, r.stderr[-4000:]
+    stats = json.loads(r.stdout.strip().splitlines()[-1])
+    assert stats["sequences"] == n
+    assert stats["ok_steps"] > 2 * n and stats["failed_steps"] > n // 2, stats
+    assert stats["restores"] > n // 5 and stats["discards"] > 0 and stats["errors"] > n, stats
+    if model_exchange:
+        assert stats["me_sequences"] > n // 4, stats
+    return stats
+
+
+def test_fused_fmi3_controller_random_call_sequences(fused):
+    fuzz_fmi3(fused("controller3"), seed=1, n=600)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, n", [("controller3", 5000), ("loop3", 300)])
+def test_fused_fmi3_random_call_sequences_long(fused, name, n):
+    fuzz_fmi3(fused(name), seed=1_000_000, n=n)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, n", [("controller", 5000), ("loop", 300)])
+def test_fused_fmi2_random_call_sequences(fused, name, n):
+    fuzz_fmi2(fused(name), seed=1_000_000, n=n, model_exchange=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, n", [(MODELICA[0], 2000), (MODELICA[1], 1000), (MODELICA[2], 1000)])
+def test_modelica_plant_random_call_sequences(modelica_fmus, name, n):
+    fuzz_fmi2(modelica_fmus / f"{name}.fmu", seed=1_000_000, n=n, model_exchange=True)
+
+
+# ------------------------------------------------------------------ found by the fuzzing
+
+
+def test_fused_step_cap_is_answered_before_the_work(fused):
+    """cx_do_step converted H / Ts to long long unchecked: H = 1e308 (Ts = 1 ms) was undefined
+    behaviour (inf to long long, found by UBSan) and refused as 'not a multiple', and H = 1e15
+    ran 10^18 fused steps (the FMI 2 fuzzer hung). Like the core's sample(), the fused step
+    now refuses more than RT_MAX_SAMPLES periods before any work, saying so."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+    from fmpy.fmi1 import FMICallException
+
+    path = fused("controller3")
+    md = read_model_description(str(path))
+    messages = []
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cap")
+    fmu.instantiate(logMessage=lambda _env, _st, _cat, msg: messages.append((msg or b"").decode()))
+    for H in (1e308, 1e15, 1e4):  # 1e308 first: it fails at once on the code before the fix
+        messages.clear()
+        fmu.enterInitializationMode(startTime=0.0)
+        fmu.exitInitializationMode()
+        with pytest.raises(FMICallException) as e:
+            fmu.doStep(0.0, H)
+        assert e.value.status == 3  # fmi3Error
+        assert any("more than the cap of 1000000 per step" in m for m in messages), (H, messages)
+        fmu.reset()
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    # a legal step of 2 periods still runs, and the time advances by it
+    fmu.doStep(0.0, 2e-3)
+    assert fmu.getFloat64([0])[0] == 2e-3
+    fmu.terminate()
+    fmu.freeInstance()
