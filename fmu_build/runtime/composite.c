@@ -244,12 +244,27 @@ int cx_do_step(rt_instance* S, double t0, double H) {
                 S->h);
         return RT_ERROR;
     }
+    /* a failed step leaves every component where it was, as rt_do_step does for one model:
+     * the components stepped before the one that failed, and the periods of H before, are
+     * rolled back too (states, all in the composite x, and clocks) */
+    memcpy(S->x_good, S->x, (size_t)S->m->nx * sizeof(double));
+    for (k = 0; k < P->n; k++) P->subs[k].t_good = P->subs[k].S.t;
     for (j = 0; j < n; j++) {
         tk = j == 0 ? t0 : t0 + (double)j * S->h;
-        if (cx_outputs(S) != RT_OK) return RT_ERROR;
+        if (cx_outputs(S) != RT_OK) break;
         for (k = 0; k < P->n; k++)
-            if (rt_do_step(&P->subs[k].S, tk, S->h) != RT_OK) return RT_ERROR;
+            if (rt_do_step(&P->subs[k].S, tk, S->h) != RT_OK) break;
         rt_invalidate(S);
+        if (k < P->n) break;
+    }
+    if (j < n) {
+        memcpy(S->x, S->x_good, (size_t)S->m->nx * sizeof(double));
+        for (k = 0; k < P->n; k++) {
+            P->subs[k].S.t = P->subs[k].t_good;
+            rt_invalidate(&P->subs[k].S);
+        }
+        rt_invalidate(S);
+        return RT_ERROR;
     }
     S->t = t0 + H;
     return RT_OK;

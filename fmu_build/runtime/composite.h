@@ -32,6 +32,7 @@ typedef struct {
     rt_instance S;       /* first member: an rt_instance* of a component converts back */
     rt_instance* parent; /* the composite instance */
     int index;
+    double t_good;       /* the component's time before a fused step (rolled back on failure) */
 } cx_sub;
 
 extern const cx_component cx_components[];

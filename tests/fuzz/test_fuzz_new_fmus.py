@@ -164,3 +164,65 @@ def test_fused_step_cap_is_answered_before_the_work(fused):
     assert fmu.getFloat64([0])[0] == 2e-3
     fmu.terminate()
     fmu.freeInstance()
+
+
+def _slave3(path: Path, messages: list):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(path))
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
+    fmu.instantiate(logMessage=lambda _env, _st, _cat, msg: messages.append((msg or b"").decode()))
+    return md, fmu
+
+
+HEADER_BYTES = 32  # runtime.c's FMU-state header; then t, h, x[nx], u[nu], p[np] as doubles
+
+
+def test_a_failed_fused_step_leaves_every_component_where_it_was(fused):
+    """Found by the FMI 2 fuzzer (seed 1000969 of the fused controller): a fused step that
+    failed in a later component (swingup) left the components stepped before it (sensors'
+    filter states) advanced, while the time stayed; one model's rt_do_step rolls back. Here
+    swingup fails through a restored FMU state whose swingup.Ts (1.02 ms) the core accepts
+    but the fused 1 ms step is not a multiple of; the states must be those before the step."""
+    from fmpy.fmi1 import FMICallException
+
+    messages: list[str] = []
+    md, fmu = _slave3(fused("controller3"), messages)
+    by_name = {v.name: v for v in md.modelVariables}
+    states = [v for v in md.modelVariables if v.causality == "local"]
+    nu = sum(v.causality == "input" for v in md.modelVariables)
+    ny = sum(v.causality == "output" for v in md.modelVariables)
+    real_states = [v.valueReference for v in states if v.type == "Float64"]
+    q = [by_name[f"sensors.q[{i}]"].valueReference for i in range(1, 10)]
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    t = 0.0
+    for k in range(3):
+        fmu.setFloat64(q, [0.1 * (i + 1) + 0.01 * k for i in range(9)])
+        fmu.doStep(t, 1e-3)
+        t += 1e-3
+    blob = bytearray(fmu.serializeFMUState(fmu.getFMUState()))
+    p_index = by_name["swingup.Ts"].valueReference - (1 + len(states) + nu + ny)
+    at = HEADER_BYTES + 8 * (2 + len(states) + nu + p_index)
+    assert blob[at:at + 8] == bytes(ctypes_double(1e-3))  # the layout is the one assumed
+    blob[at:at + 8] = bytes(ctypes_double(1.02e-3))
+    fmu.setFMUState(fmu.deserializeFMUState(bytes(blob)))
+    fmu.setFloat64(q, [0.5] * 9)  # sensors' filter moves in a step
+    before = fmu.getFloat64([0] + real_states)
+    messages.clear()
+    with pytest.raises(FMICallException):
+        fmu.doStep(t, 1e-3)
+    assert any(m.startswith("swingup:") for m in messages), messages  # failed after sensors
+    after = fmu.getFloat64([0] + real_states)
+    changed = [v.name for v, a, b in zip([by_name["time"]] + [v for v in states if v.type == "Float64"],
+                                         after, before) if a != b]
+    assert changed == [], f"the failed step changed {changed}"
+    fmu.freeInstance()
+
+
+def ctypes_double(v: float):
+    import ctypes
+
+    return ctypes.c_double(v)
