@@ -13,8 +13,9 @@ unchanged (FMI 2), and the statistics show steps, restored/deserialized FMU stat
 The fused FMUs' component functions are not wrapped, so their work is not counted (the step cap
 is tested directly, test_fused_step_cap_is_answered_before_the_work).
 
-Default run: the FMI 3.0 fused controller subset (sensors, swingup, cascade, supervisor).
-Under -m slow: both fused loops and controllers in FMI 2.0 and 3.0 and the three Modelica plants.
+Default run: the FMI 3.0 fused controller subset (sensors, swingup, cascade, supervisor) and the
+Modelica-built Cartesian plant. Under -m slow: both fused loops and controllers in FMI 2.0 and
+3.0 and all three Modelica plants, with more sequences.
 A failing sequence prints its seed; replay it with ``python tests/fuzz/sanitizer_build.py
 <FMU> --trace <seed>`` (FMI 2) or the FMI 3 harness as test_fuzz_fmi3.py says.
 """
@@ -74,12 +75,17 @@ def fused(resolved, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def modelica_fmus(tmp_path_factory) -> Path:
+def modelica_fmu(tmp_path_factory):
+    """name -> the plant FMU of `cosim build --from modelica NAME`, at -O0 (as
+    tests/modelica/test_robot_from_modelica.py builds it)."""
     from sip_plants.from_modelica import build_from_modelica
 
     out = tmp_path_factory.mktemp("fmus-modelica")
-    build_from_modelica(out, opt_level="-O0")
-    return out
+
+    def get(name: str) -> Path:
+        return build_from_modelica(out, names=[name], opt_level="-O0")[0]
+
+    return get
 
 
 def fuzz_fmi3(fmu: Path, seed: int, n: int) -> dict:
@@ -109,25 +115,32 @@ def fuzz_fmi2(fmu: Path, seed: int, n: int, model_exchange: bool) -> dict:
 
 
 def test_fused_fmi3_controller_random_call_sequences(fused):
-    fuzz_fmi3(fused("controller3"), seed=1, n=600)
+    fuzz_fmi3(fused("controller3"), seed=1, n=1000)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, n", [("controller3", 5000), ("loop3", 300)])
+@pytest.mark.parametrize("name, n", [("controller3", 5000), ("loop3", 1000)])
 def test_fused_fmi3_random_call_sequences_long(fused, name, n):
     fuzz_fmi3(fused(name), seed=1_000_000, n=n)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, n", [("controller", 5000), ("loop", 300)])
+@pytest.mark.parametrize("name, n", [("controller", 5000), ("loop", 1000)])
 def test_fused_fmi2_random_call_sequences(fused, name, n):
     fuzz_fmi2(fused(name), seed=1_000_000, n=n, model_exchange=False)
 
 
+@pytest.mark.parametrize("name, n", [
+    (MODELICA[0], 2000),  # the small plant in the default run (about 5 s with its builds)
+    *[pytest.param(name, 10_000, marks=pytest.mark.slow) for name in MODELICA[1:]]])
+def test_modelica_plant_random_call_sequences(modelica_fmu, name, n):
+    fuzz_fmi2(modelica_fmu(name), seed=1, n=n, model_exchange=True)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name, n", [(MODELICA[0], 2000), (MODELICA[1], 1000), (MODELICA[2], 1000)])
-def test_modelica_plant_random_call_sequences(modelica_fmus, name, n):
-    fuzz_fmi2(modelica_fmus / f"{name}.fmu", seed=1_000_000, n=n, model_exchange=True)
+@pytest.mark.parametrize("name", MODELICA)
+def test_modelica_plant_random_call_sequences_long(modelica_fmu, name):
+    fuzz_fmi2(modelica_fmu(name), seed=1_000_000, n=10_000, model_exchange=True)
 
 
 # ------------------------------------------------------------------ found by the fuzzing
