@@ -9,6 +9,12 @@ show that the issue-14 cases fail on an older runtime:
 The harness is compiled with gcc, -fsanitize=address,undefined,float-cast-overflow (GCC's
 -fsanitize=undefined leaves float-cast-overflow out) and -fno-sanitize-recover=all, so that any
 report ends the process. Builds are cached under build/fuzz/ by a hash of every input.
+
+Any FMU of this project works, the fused ones of ``cosim export --fmu`` included: the C files
+compiled are those its shipped sources/CMakeLists.txt lists (a fused FMU ships fmi2.c or fmi3.c
+only for fused_fmi2.c / fused_fmi3.c to include, and no model.c; its components' functions
+are not wrapped, so the FMI 2 harness counts no work for it and checks every failed step for
+its roll-back), e.g. ``python tests/fuzz/sanitizer_build.py loop.fmu --fuzz 1 100``.
 """
 
 from __future__ import annotations
