@@ -95,7 +95,9 @@ int cx_alloc_arrays(rt_instance* S, const char* resource_location) {
             while (m > 0 && loc[m - 1] == '/') m--;
             snprintf(loc + m, 255, "/%s/", comp->name);
         }
-        if (rt_alloc_arrays(s, loc) != RT_OK) {
+        if (rt_alloc_arrays(s, loc) != RT_OK) { /* e.g. its data table is missing */
+            rt_free_arrays(s); /* its own x too: cx_free_arrays frees only components 0..k-1 */
+            P->n = k;
             failed = 1;
             break;
         }

@@ -239,3 +239,20 @@ def ctypes_double(v: float):
     import ctypes
 
     return ctypes.c_double(v)
+
+
+def test_a_fused_fmu_without_its_resources_is_refused_without_a_leak(fused, tmp_path):
+    """Found by LeakSanitizer: when a component's rt_alloc_arrays failed (swingup's data table
+    missing from resources/swingup/), cx_free_arrays took that component's x for the
+    composite's and never freed it (8 bytes per refused instantiation)."""
+    import os
+
+    from sanitizer_build import Harness
+
+    h = build(fused("controller3"), gcc=GCC, harness=HARNESS_FMI3_C)
+    empty = tmp_path / "resources"
+    empty.mkdir()
+    r = Harness(h.exe, str(empty) + os.sep, h.model).run("fuzz", "1", "20")
+    assert not sanitizer_report(r.stderr), r.stderr[-3000:]
+    assert r.returncode == 0, r.stdout[-2000:]  # each refusal logged a message (the harness)
+    assert json.loads(r.stdout.strip().splitlines()[-1])["calls"] == 0  # every one refused
