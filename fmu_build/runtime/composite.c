@@ -95,7 +95,9 @@ int cx_alloc_arrays(rt_instance* S, const char* resource_location) {
             while (m > 0 && loc[m - 1] == '/') m--;
             snprintf(loc + m, 255, "/%s/", comp->name);
         }
-        if (rt_alloc_arrays(s, loc) != RT_OK) {
+        if (rt_alloc_arrays(s, loc) != RT_OK) { /* e.g. its data table is missing */
+            rt_free_arrays(s); /* its own x too: cx_free_arrays frees only components 0..k-1 */
+            P->n = k;
             failed = 1;
             break;
         }
@@ -229,19 +231,42 @@ int cx_get_real(rt_instance* S, unsigned vr, double* value) {
 int cx_do_step(rt_instance* S, double t0, double H) {
     cx_private* P = priv(S);
     double r = H / S->h, tk;
-    long long j, n = (long long)floor(r + 0.5);
+    long long j, n;
     int k;
+    /* the cap is answered before any work, as the core's sample() does; it also keeps
+     * floor(r + 0.5) inside long long (H = 1e308 with Ts = 1 ms gives r = inf) */
+    if (!(r < (double)RT_MAX_SAMPLES + 0.5)) {
+        LOG_ERR(S, "communication step %g s needs %.3g fused steps of Ts = %g s, more than the "
+                "cap of %d per step: refused (use shorter steps)", H, r, S->h, RT_MAX_SAMPLES);
+        return RT_ERROR;
+    }
+    n = (long long)floor(r + 0.5);
     if (n < 1 || fabs(r - (double)n) > 1e-9 * (double)n) {
         LOG_ERR(S, "communication step %g s is not a multiple of the fused step Ts = %g s", H,
                 S->h);
         return RT_ERROR;
     }
+    /* a failed step leaves every component where it was, as rt_do_step does for one model:
+     * the components stepped before the one that failed, and the periods of H before, are
+     * rolled back too (states, all in the composite x, and clocks) */
+    memcpy(S->x_good, S->x, (size_t)S->m->nx * sizeof(double));
+    for (k = 0; k < P->n; k++) P->subs[k].t_good = P->subs[k].S.t;
     for (j = 0; j < n; j++) {
         tk = j == 0 ? t0 : t0 + (double)j * S->h;
-        if (cx_outputs(S) != RT_OK) return RT_ERROR;
+        if (cx_outputs(S) != RT_OK) break;
         for (k = 0; k < P->n; k++)
-            if (rt_do_step(&P->subs[k].S, tk, S->h) != RT_OK) return RT_ERROR;
+            if (rt_do_step(&P->subs[k].S, tk, S->h) != RT_OK) break;
         rt_invalidate(S);
+        if (k < P->n) break;
+    }
+    if (j < n) {
+        memcpy(S->x, S->x_good, (size_t)S->m->nx * sizeof(double));
+        for (k = 0; k < P->n; k++) {
+            P->subs[k].S.t = P->subs[k].t_good;
+            rt_invalidate(&P->subs[k].S);
+        }
+        rt_invalidate(S);
+        return RT_ERROR;
     }
     S->t = t0 + H;
     return RT_OK;
