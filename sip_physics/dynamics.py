@@ -188,20 +188,32 @@ def ldl_factors(M: ca.SX) -> tuple[list, list]:
     return L, Dg
 
 
+def ldl_solve(L: list, Dg: list, B: ca.SX, *, reciprocal: bool = False) -> ca.SX:
+    """Solve ``L diag(Dg) L^T X = B`` (factors of :func:`ldl_factors`) for a matrix ``B``, column
+    by column. ``reciprocal``: one division per pivot, shared by every column, then products
+    (the Jacobian's many right-hand sides); else one division per pivot and column."""
+    n = len(Dg)
+    inv = [1 / d for d in Dg] if reciprocal else None
+    cols = []
+    for c in range(B.shape[1]):
+        y = [None] * n
+        for i in range(n):
+            y[i] = B[i, c] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))
+        x = [None] * n
+        for i in reversed(range(n)):
+            scaled = y[i] * inv[i] if reciprocal else y[i] / Dg[i]
+            x[i] = scaled - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
+        cols.append(ca.vertcat(*x))
+    return ca.horzcat(*cols)
+
+
 def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
     """Solve M x = b for symmetric positive definite M with an unrolled LDL^T factorization.
 
     Cheaper than CasADi's symbolic QR and exact for the small dense mass matrices here.
     """
-    n = M.shape[0]
     L, Dg = ldl_factors(M)
-    y = [None] * n
-    for i in range(n):
-        y[i] = b[i] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = y[i] / Dg[i] - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
-    return ca.vertcat(*x)
+    return ldl_solve(L, Dg, b)
 
 
 def _is_zero(v) -> bool:

@@ -43,22 +43,6 @@ from .parameters import Params
 N_Q = system.N_Q
 
 
-def _ldl_solve(L: list, Dg: list, B: ca.SX) -> ca.SX:
-    """Solve L diag(Dg) L^T X = B for a matrix B, column by column (one division per pivot)."""
-    n = len(Dg)
-    inv = [1 / d for d in Dg]
-    cols = []
-    for c in range(B.shape[1]):
-        y = [None] * n
-        for i in range(n):
-            y[i] = B[i, c] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))
-        x = [None] * n
-        for i in reversed(range(n)):
-            x[i] = y[i] * inv[i] - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
-        cols.append(ca.vertcat(*x))
-    return ca.horzcat(*cols)
-
-
 def _ldl_inverse(L: list, Dg: list) -> ca.SX:
     """(L diag(Dg) L^T)^-1 = L^-T diag(Dg)^-1 L^-1, each entry of the upper half computed once
     (about 600 operations for 9 x 9, a third less than solving for the identity's columns)."""
@@ -320,7 +304,7 @@ def forward_dynamics_derivatives(q: ca.SX, qd: ca.SX, tau9, F_ext, P: Params,
         fr = system.friction_torque(qd, P)
         rhs = rhs + fr
         dfric = ca.jacobian(fr, qd)
-    qdd = _ldl_solve(L, Dg, rhs)
+    qdd = dyn.ldl_solve(L, Dg, rhs, reciprocal=True)
 
     dq, dqd, dF = rnea_derivatives(ch, qdd, F3, pe, js)
     dF = dF[:, :2]

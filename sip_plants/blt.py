@@ -109,7 +109,7 @@ def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray):
     ``B`` with the same factors)."""
     from scipy.optimize import linear_sum_assignment
 
-    from sip_physics.dynamics import ldl_factors
+    from sip_physics.dynamics import ldl_factors, ldl_solve
 
     n = A_num.shape[0]
     with np.errstate(divide="ignore"):
@@ -133,17 +133,10 @@ def linear_solve(A: ca.SX, rhs: ca.SX, A_num: np.ndarray):
 
     def solve(B: ca.SX) -> ca.SX:
         """A X = B with the factors above (shared by every right-hand side)."""
-        SB = S @ B
+        X = ldl_solve(L, Dg, S @ B)
         out = ca.SX(n, B.shape[1])
-        for j in range(B.shape[1]):
-            y = [None] * n
-            for i in range(n):
-                y[i] = SB[i, j] - sum((L[i][m] * y[m] for m in range(i)), ca.SX(0))
-            x = [None] * n
-            for i in reversed(range(n)):
-                x[i] = y[i] / Dg[i] - sum((L[m][i] * x[m] for m in range(i + 1, n)), ca.SX(0))
-            for i in range(n):
-                out[perm[i], j] = x[i]
+        for i in range(n):  # the unknowns back in the columns' order
+            out[perm[i], :] = X[i, :]
         return out
 
     return solve(rhs), "ldl", solve
