@@ -16,7 +16,7 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
     take from build/fmus; nothing when every FMU is given elsewhere. Returns
     ``(fmu_dir or None, exit code or None)``."""
     from .api import ScenarioError, load_scenario
-    from .errors import print_json_error, report
+    from .errors import report
 
     needed: dict[str, None] = {}
     needed3: dict[str, None] = {}
@@ -29,24 +29,31 @@ def _prepare(names: str | list[str], fmu_dir_arg: str | None, quiet: bool, prog:
         needed.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg)))
         needed3.update(dict.fromkeys(project_fmus_needed(scenario, fmu_dir_arg, PROJECT_FMU3_DIR)))
     if needed3:  # the FMI 3.0 builds (`cosim run --fmi 3`)
-        rc = build(str(PROJECT_FMU3_DIR), quiet=quiet, names=list(needed3), prog=prog,
-                   fmi_version=3)
+        rc = build_reported(PROJECT_FMU3_DIR, json_out, quiet=quiet, names=list(needed3),
+                            prog=prog, fmi_version=3)
         if rc:
-            if json_out:
-                print_json_error("BuildError", "building the project's FMI 3.0 FMUs into "
-                                 "build/fmus3 failed (the compiler's message is on stderr)")
             return None, rc
     if needed:
-        rc = build(str(PROJECT_FMU_DIR), quiet=quiet, names=list(needed), prog=prog)
+        rc = build_reported(PROJECT_FMU_DIR, json_out, quiet=quiet, names=list(needed), prog=prog)
         if rc:
-            if json_out:
-                print_json_error("BuildError", "building the project's FMUs into build/fmus "
-                                 "failed (the compiler's message is on stderr)")
             return None, rc
     elif not quiet and not needed3:
         which = "the scenario takes" if isinstance(names, str) or len(names) == 1 else "the scenarios take"
         print(f"{prog}: no project FMU to build ({which} none from {PROJECT_FMU_DIR})")
     return (Path(fmu_dir_arg) if fmu_dir_arg is not None else None), None
+
+
+def build_reported(out: Path, json_out: bool, **kw) -> int:
+    """:func:`build` into ``out``; a failure is also one JSON error object for ``--json``
+    callers (the compiler's message is on stderr)."""
+    rc = build(str(out), **kw)
+    if rc and json_out:
+        from .errors import print_json_error
+
+        what = "FMI 3.0 FMUs" if kw.get("fmi_version", 2) == 3 else "FMUs"
+        print_json_error("BuildError", f"building the project's {what} into {out} failed "
+                         "(the compiler's message is on stderr)")
+    return rc
 
 
 def project_fmus_needed(scenario, fmu_dir: str | None = None,
@@ -326,16 +333,16 @@ def build(out: str | None, *, force: bool = False, quiet: bool = False,
 
 
 def _check_fmu_names(names: list[str], source: str, prog: str) -> int:
+    from fmu_catalog.build import FMU_NAMES
+
     from .scenario_schema import suggest
 
     if source == "modelica":
         from sip_plants.from_modelica import FACTORIES as known
     else:
-        from fmu_catalog.build import FMU_NAMES as known
+        known = FMU_NAMES
     for n in names:
         if n not in known:
-            from fmu_catalog.build import FMU_NAMES
-
             what = "has no Modelica build route" if n in FMU_NAMES else "is not an FMU of the project"
             hint = suggest(n, known)
             who = "--from modelica builds" if source == "modelica" else "the project builds"

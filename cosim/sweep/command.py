@@ -80,13 +80,6 @@ def _store(summary: dict) -> Path:
     return p
 
 
-def _build_failed(args, rc: int) -> int:
-    if args.json:  # `--json` callers read exactly one JSON object on stdout, as for cosim run
-        print_json_error("BuildError", "building the project's FMUs into build/fmus failed "
-                         "(the compiler's message is on stderr)")
-    return rc
-
-
 def main(args) -> int:
     from . import SchedulerError, shipped_specs
 
@@ -134,11 +127,11 @@ def _main(args, specs, quiet, client) -> int:
         except ScenarioError as e:
             # the project's FMUs not built yet: build them (as `cosim run` does), check again
             if not built and e.hint == BUILD_HINT and "build/fmus" in e.message:
-                from ..commands import build
+                from ..commands import build_reported
 
-                rc = build("build/fmus", quiet=quiet)
+                rc = build_reported(Path("build/fmus"), args.json, quiet=quiet)
                 if rc:
-                    return _build_failed(args, rc)
+                    return rc
                 built = True
                 continue
             report("cosim sweep", e, args.json)
@@ -150,11 +143,11 @@ def _main(args, specs, quiet, client) -> int:
         return 0
     if not built and any(sp.fmu_dir is None and Path(sp.variants[0].scenario.fmu_dir)
                          == Path("build/fmus") for sp in loaded):
-        from ..commands import build  # the project's FMUs: build what changed
+        from ..commands import build_reported  # the project's FMUs: build what changed
 
-        rc = build("build/fmus", quiet=quiet)
+        rc = build_reported(Path("build/fmus"), args.json, quiet=quiet)
         if rc:
-            return _build_failed(args, rc)
+            return rc
     outs = []
     for sp in loaded:
         out = args.out if args.out and len(loaded) == 1 else None
