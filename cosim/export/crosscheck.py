@@ -26,7 +26,10 @@ The experiments (stated in each ReadMe and in ``experiments.xml``):
   the reference is our master's run of the Co-Simulation FMU (its internal RK4 at ``h_int``),
   against which an importer's own Model Exchange solver is checked;
 - **controllers**: the default scenario (``thesis-stabilization``) for 1 s with that FMU in
-  its slot at its *default* parameters (the importer sees only those); the inputs the master
+  its slot at its *default* parameters (the importer sees only those); the FMUs of this
+  project's variants (``OWN_SCENARIO``: the fast swing-up, the cost-to-go supervisor, the
+  null-space cascade, the two impairments of protocol 2) in the shipped scenario that plugs
+  them in; the inputs the master
   fed it at every 1 ms step are ``_in.csv``, its outputs ``_ref.csv``. Disturbance (no inputs)
   runs the whole 10 s, to include its pulses;
 - **the fused loop** (``SipLoop``, Co-Simulation): ``cosim export thesis-stabilization --fmu``
@@ -42,7 +45,7 @@ Why here and not in ``cosim build``: a controller's reference needs the whole lo
 FMU of the scenario) and a run, so it cannot be made per FMU from its own inputs, and it
 would make every rebuild of one FMU re-run the others; the build stays as fast as before
 (about 2 s when nothing changed) and the FMUs in ``build/fmus`` are unchanged (no GUID or
-hash moves). The export makes all references in one pass (about 10 s for the 14 separate
+hash moves). The export makes all references in one pass (about 15 s for the 19 separate
 FMUs on this 2-core machine, plus compiling the fused FMU) and is the command that
 reproduces them. ``--fmi 3`` adds the FMI 3.0 builds with the same references under
 ``fmus/3.0/{cs,me}/x86_64-linux/`` (a mirror of the 2.0 layout; the rules have none).
@@ -75,6 +78,19 @@ MAX_REF_COLUMNS = 10         # the rules: "at most 10 of the important variables
 CONTROLLER_SLOTS = {
     "Sensors": "sensors", "SwingUpLQR": "swingup", "SwingUpLQRExperiment": "swingup",
     "CascadeStabilizer": "cascade", "Supervisor": "supervisor", "Disturbance": "disturbance",
+    "SwingUpLQRFast": "swingup", "SupervisorCostToGo": "supervisor",
+    "CascadeStabilizerNullspace": "cascade",
+    "MeasurementImpairment": "impair_meas", "TorqueImpairment": "impair_tau",
+}
+# the FMUs of this project's variants run in the shipped scenario that plugs them in (their
+# slot, or their connections, are not in the default scenario's system); the others in the
+# scenario given to the export (default thesis-stabilization)
+OWN_SCENARIO = {
+    "SwingUpLQRFast": "fast-swingup",                  # docs/physical-limit.md
+    "SupervisorCostToGo": "handover-swingup-sensors",  # docs/handover.md (needs qd_meas)
+    "CascadeStabilizerNullspace": "nullspace-posture",  # docs/nullspace.md
+    "MeasurementImpairment": "score-impaired",          # docs/score.md, protocol 2
+    "TorqueImpairment": "score-impaired",
 }
 PLANTS = ("SphericalPendulumRobot", "SphericalPendulumRobotElastic",
           "SphericalPendulumRobotQuasiStatic", "SphericalPendulumCartesian")
@@ -384,10 +400,11 @@ def controller_references(fmu_dir: Path, models: list[str], scenario: str = DEFA
     from ..master import simulate
     from ..scenario import load_scenario, resolve
 
-    base = load_scenario(scenario)
     out = {}
     for model in models:
         inst = CONTROLLER_SLOTS[model]
+        scenario_of = OWN_SCENARIO.get(model, scenario)
+        base = load_scenario(scenario_of)
         fmu = (Path(fmu_dir) / f"{model}.fmu").resolve()
         md = read_model_description(str(fmu))
         stop = 10.0 if not any(v.causality == "input" for v in md.modelVariables) else stop_time
@@ -399,7 +416,7 @@ def controller_references(fmu_dir: Path, models: list[str], scenario: str = DEFA
         series = simulate(resolve(s, fmu_dir=fmu_dir))
         ref = _as_reference(
             model, fmu, series, inst, md, fmi_types=("cs",), stop_time=stop,
-            experiment=(f"the default scenario {scenario} (cosim/scenarios/{scenario}.toml) "
+            experiment=(f"the scenario {scenario_of} (cosim/scenarios/{scenario_of}.toml) "
                         f"from 0 to {stop} s with this FMU as instance '{inst}' at its default "
                         f"parameters (the other instances as in the scenario), stepped at 1 ms "
                         f"by the sip-cosim master; {model}_in.csv holds the inputs it received "
