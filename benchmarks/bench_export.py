@@ -16,10 +16,19 @@ recorded variables, best of ``--repeat`` alternating runs:
   CS loop, for scale: what a Python importer gets);
 - ``bit_identical``: whether the master runs (separate, fused FMI 2, fused FMI 3) recorded
   exactly the same numbers;
-- ``fused_build_seconds``: generating and compiling the fused FMU (FMI 2).
+- ``fused_build_seconds``: generating and compiling the fused FMU (FMI 2);
+- ``c_driver_us_per_step``: the fused FMU (FMI 2) stepped by ``benchmarks/fused_steps.c``, a
+  C program that only instantiates, initializes and calls fmi2DoStep (best of ``--repeat``):
+  the FMU's own compute, the floor under any importer and any sweep run;
+  ``c_driver_limit_runs_per_s_2_cores`` = 2 / (its seconds per run of the scenario), the
+  most runs per second two cores can give while the generated code stays as it is;
+  ``c_driver_bit_identical``: its values after the last step equal the master's last row;
+- ``instructions_per_step`` (with ``--callgrind``): the C driver's instructions per fmi2DoStep
+  under ``valgrind --tool=callgrind`` (the difference of a 3000- and a 1000-step run over 2000),
+  which, unlike seconds, reproduces on another machine with the same binary.
 
 Usage: ``python benchmarks/bench_export.py [--scenario thesis-stabilization]
-[--fmu-dir build/fmus] [--repeat 5]``
+[--fmu-dir build/fmus] [--repeat 5] [--callgrind]``
 """
 
 from __future__ import annotations
@@ -27,9 +36,50 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
+import shutil
+import subprocess
 import tempfile
 import time
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _c_driver() -> Path:
+    """benchmarks/fused_steps.c compiled into build/bench (gcc -O2, as the FMUs are)."""
+    exe = ROOT / "build" / "bench" / "fused_steps"
+    src = ROOT / "benchmarks" / "fused_steps.c"
+    if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
+        exe.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["gcc", "-O2", "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-o", str(exe), str(src),
+                        "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
+    return exe
+
+
+def c_driver_run(fmu: Path, steps: int, h: float, names: list[str], callgrind: bool = False):
+    """One run of the C driver on ``fmu`` (FMI 2 CS) reading the Real variables ``names`` at the
+    end: its JSON, plus ``instructions`` under callgrind (then no timing figure is meaningful)."""
+    from fmpy import extract, read_model_description
+
+    md = read_model_description(str(fmu))
+    by_name = {v.name: v.valueReference for v in md.modelVariables if v.type == "Real"}
+    ident = md.coSimulation.modelIdentifier
+    d = Path(extract(str(fmu)))
+    try:
+        cmd = [str(_c_driver()), str(d / "binaries" / "linux64" / f"{ident}.so"), ident, md.guid,
+               (d / "resources").as_uri(), str(steps), repr(h)] + [str(by_name[n]) for n in names]
+        if callgrind:
+            cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null"] + cmd
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if p.returncode:
+            raise RuntimeError(f"{cmd[0]} exited with {p.returncode}: {p.stderr.strip()}")
+        out = json.loads(p.stdout)
+        if callgrind:
+            out["instructions"] = int(re.search(r"Collected\s*:\s*(\d+)", p.stderr).group(1))
+        return out
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def main() -> None:
@@ -37,10 +87,12 @@ def main() -> None:
     ap.add_argument("--scenario", default="thesis-stabilization")
     ap.add_argument("--fmu-dir", default="build/fmus")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--callgrind", action="store_true",
+                    help="also count the C driver's instructions per step under valgrind")
     a = ap.parse_args()
 
     import numpy as np
-    from fmpy import simulate_fmu
+    from fmpy import read_model_description, simulate_fmu
 
     from cosim.export.fused import build_fused
     from cosim.master import Master
@@ -72,12 +124,20 @@ def main() -> None:
             fus3.append(res_f3.loop_seconds / res_f3.steps)
         same = all(np.array_equal(r.get("fused." + n), res_s.get(n))
                    for r in (res_f, res_f3) for n in res_s.names)
+        real = {v.name for v in read_model_description(str(fmu)).modelVariables if v.type == "Real"}
+        names = [n[len("fused."):] for n in res_f.names if n[len("fused."):] in real]
+        drv = [c_driver_run(fmu, res_f.steps, s.step_size, names) for _ in range(a.repeat)]
+        last = np.array([res_f.get("fused." + n)[-1] for n in names])
+        drv_same = all(np.array_equal(np.array(r["final"]), last) for r in drv)
+        if a.callgrind:
+            lo, hi = (c_driver_run(fmu, k, s.step_size, [], callgrind=True)["instructions"] for k in (1000, 3000))
         t0 = time.perf_counter()
         simulate_fmu(str(fmu), stop_time=s.stop_time, step_size=s.step_size,
                      output_interval=s.step_size, output=[n for n in res_s.names])
         fmpy_s = time.perf_counter() - t0
     h = s.step_size
     us_s, us_f, us_f3 = 1e6 * min(sep), 1e6 * min(fus), 1e6 * min(fus3)
+    us_c = min(r["us_per_step"] for r in drv)
     out = {
         "scenario": s.name,
         "steps": res_s.steps,
@@ -95,8 +155,13 @@ def main() -> None:
         "fmpy_fused_real_time_factor": round((s.stop_time - s.start_time) / fmpy_s, 1),
         "bit_identical": bool(same),
         "fused_build_seconds": round(build_s, 2),
+        "c_driver_us_per_step": round(us_c, 3),
+        "c_driver_limit_runs_per_s_2_cores": round(2 / (us_c * 1e-6 * res_f.steps), 2),
+        "c_driver_bit_identical": bool(drv_same),
         "repeat": a.repeat,
     }
+    if a.callgrind:
+        out["instructions_per_step"] = round((hi - lo) / 2000)
     print(json.dumps(out, indent=1))
 
 

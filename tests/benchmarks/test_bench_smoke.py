@@ -94,7 +94,10 @@ def test_bench_trajectory_smoke():
 @pytest.mark.slow
 def test_bench_export_smoke():
     d = bench("export", "--repeat", "1")
-    assert d["bit_identical"] is True
+    assert d["bit_identical"] is True and d["c_driver_bit_identical"] is True
+    # the limit is 2 cores over the C driver's seconds per run of 10 000 steps
+    assert d["c_driver_limit_runs_per_s_2_cores"] == pytest.approx(
+        2 / (d["c_driver_us_per_step"] * 1e-6 * d["steps"]), rel=1e-2)
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -57,6 +58,26 @@ def test_fused_loop_in_the_master_is_bit_identical(fused_loop, resolved, master_
     res = simulate(resolve(_alone(s, fused_loop)))
     for n in master_gs.names:
         np.testing.assert_array_equal(res.get("loop." + n), master_gs.get(n), err_msg=n)
+
+
+def test_c_driver_of_the_sweep_limit_reproduces_cosim_run_bit_for_bit(fused_loop, master_gs):
+    """benchmarks/fused_steps.c (the figure `cosim bench export` reports as the FMU compute
+    floor, docs/sweeps.md): instantiate, initialize, 10 000 fmi2DoStep calls and nothing else
+    end on exactly the values of `cosim run`'s last row, so the time it measures is the time
+    of the same computation."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from bench_export import c_driver_run
+
+    from fmpy import read_model_description
+
+    real = {v.name for v in read_model_description(str(fused_loop)).modelVariables if v.type == "Real"}
+    names = [n for n in master_gs.names if n in real]
+    assert len(names) >= 80  # q, qd, tau, the controllers' outputs: nearly every recorded column
+    out = c_driver_run(fused_loop, 10000, 1e-3, names)
+    assert out["steps"] == 10000 and out["us_per_step"] > 0
+    np.testing.assert_array_equal(np.array(out["final"]), [master_gs.get(n)[-1] for n in names])
 
 
 def test_parameters_are_the_components_under_prefixed_names(fused_loop, resolved, master_gs):
