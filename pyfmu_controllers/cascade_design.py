@@ -85,15 +85,57 @@ def subsystems(pset: ParameterSet | None = None, Ts: float = W.TS) -> dict[str, 
     return out
 
 
+def check_weights(weights: dict[str, W.LQRWeights]) -> None:
+    """Refuse LQR weights of (4.16) that are not a valid LQR problem: for each subsystem
+    ``q8`` and ``q9``, Q must be a finite symmetric positive semi-definite 5 x 5 matrix and R a
+    finite symmetric positive definite 1 x 1 matrix. A ValueError names the subsystem, the
+    matrix and the offending value."""
+    for name in ("q8", "q9"):
+        if name not in weights:
+            raise ValueError(f"cascade LQR weights: subsystem {name!r} missing (expected keys 'q8', 'q9')")
+        w = weights[name]
+        for label, M, shape, definite in (("Q", w.Q, (5, 5), False), ("R", w.R, (1, 1), True)):
+            M = np.asarray(M, dtype=float)
+            where = f"cascade LQR weights[{name!r}].{label}"
+            if M.shape != shape:
+                raise ValueError(f"{where}: shape {M.shape}, expected {shape}")
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"{where}: not finite ({M.tolist()})")
+            if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(M).max())):
+                raise ValueError(f"{where}: not symmetric ({M.tolist()})")
+            ev = np.linalg.eigvalsh(M)
+            tol = 1e-12 * max(1.0, np.abs(ev).max())
+            if definite and ev.min() <= 0.0:
+                raise ValueError(f"{where}: not positive definite (smallest eigenvalue {ev.min():g}), "
+                                 "expected R > 0")
+            if not definite and ev.min() < -tol:
+                raise ValueError(f"{where}: not positive semi-definite (smallest eigenvalue {ev.min():g}), "
+                                 "expected Q >= 0")
+
+
 def outer_gains(weights: dict[str, W.LQRWeights] = W.CASCADE_LQR_SIMULATION, pset: ParameterSet | None = None,
                 Ts: float = W.TS) -> dict[str, np.ndarray]:
-    """k_q8, k_q9 (5 each) of (4.16) from dlqr with the given weights ((5.4) or (6.5))."""
+    """k_q8, k_q9 (5 each) of (4.16) from dlqr with the given weights ((5.4), (6.5) or the
+    push-tuned weights of docs/push-tuning.md); weights that are no LQR problem are refused
+    (:func:`check_weights`)."""
+    check_weights(weights)
     subs = subsystems(pset, Ts)
     out = {}
     for name, s in subs.items():
         K, _, _ = control.dlqr(s.Phi_I, s.Gamma_I, weights[name].Q, weights[name].R)
         out[name] = -np.asarray(K).ravel()
     return out
+
+
+def diagonal_weights(q_angle: float, q_rate: float, q_position: float, q_velocity: float,
+                     q_integral: float, r: float, source: str) -> dict[str, W.LQRWeights]:
+    """The same diagonal weights for both subsystems of (4.16), in the order of their state
+    [dq, qd, dr, rd, r_I] (the form of (5.4) and (6.5)), checked by :func:`check_weights`."""
+    Q = np.diag([q_angle, q_rate, q_position, q_velocity, q_integral]).astype(float)
+    R = np.array([[r]], dtype=float)
+    w = {n: W.LQRWeights(Q.copy(), R.copy(), source) for n in ("q8", "q9")}
+    check_weights(w)
+    return w
 
 
 def hand_tuned_gains() -> dict[str, np.ndarray]:

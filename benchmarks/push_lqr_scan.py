@@ -1,0 +1,158 @@
+"""Scan of the cascade's outer-loop LQR weights against pushes (docs/push-tuning.md).
+
+Each candidate is the thesis's own design procedure of (5.4): the discrete LQR of the
+pendulum-on-a-point-mass subsystems (4.15) with the integrator state, by
+:func:`pyfmu_controllers.cascade_design.outer_gains`, with diagonal weights
+Q = diag(q_angle, q_rate, q_position, q_velocity, q_integral), R = r (the same for q8 and q9),
+optionally with the inner loop's poles of (4.22) moved from -22 to -p (K0 = p^2, K1 = 2 p).
+Its gains go into a score variant over a base (default `sr-inverse`: its r0 retreat and SR
+inverse) and `cosim score` runs the push axes (and any others) at the given levels. One JSON
+line per candidate: weights, gains, the fastest closed-loop pole of the outer design
+(|ln z| / Ts, rad/s), per axis the levels, successes, the largest level passed (every smaller
+one passed too) and what the first failed level broke::
+
+    nice python -m benchmarks.push_lqr_scan --grid coarse --out results/push-scan/coarse.jsonl
+    nice python -m benchmarks.push_lqr_scan --candidate 1,1,150,10,50,0.1 --inner 22 \
+        --axes push_px,push_mx --levels push_px=0.004,0.008 --out /tmp/one.jsonl
+
+A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+PUSH_AXES = ["push_px", "push_mx", "push_py", "push_my"]
+#: finer and wider than protocol 1's 0 ... 0.02 N s (the physical limit is 0.15-0.24 N s)
+PUSH_LEVELS = [0.004, 0.006, 0.008, 0.010, 0.012, 0.015, 0.020, 0.025, 0.030, 0.040, 0.050]
+
+BASES = {
+    "sr-inverse": {"cascade.sr_lambda_max": 0.1, "cascade.q_r0[4]": 1.35},
+    "thesis": {},
+}
+
+
+def grid(name: str) -> list[tuple]:
+    """Named candidate grids (q_angle, q_rate, q_position, q_velocity, q_integral, r)."""
+    if name == "coarse":
+        out = []
+        for r, qp, qv, qa in itertools.product([1.0, 0.1, 0.01], [15.0, 150.0, 1500.0],
+                                               [1.0, 10.0, 100.0], [1.0, 100.0]):
+            out.append((qa, 1.0, qp, qv, qp / 3.0, r))
+        return out
+    raise SystemExit(f"unknown grid {name!r} (coarse)")
+
+
+def design(c: tuple):
+    from pyfmu_controllers import cascade_design as cd
+    from pyfmu_controllers import weights as W
+
+    w = cd.diagonal_weights(*c, source="scan")
+    g = cd.outer_gains(w)
+    ev = cd.closed_loop_eigenvalues(g)
+    fastest = max(float(np.max(np.abs(np.log(e.astype(complex))))) / W.TS for e in ev.values())
+    slowest = min(float(np.min(np.abs(np.log(e.astype(complex))))) / W.TS for e in ev.values())
+    return g, fastest, slowest
+
+
+def parameters(g: dict, base: str, inner: float | None) -> dict:
+    p = dict(BASES[base])
+    p["cascade.k_q8[1..5]"] = [float(x) for x in g["q8"]]
+    p["cascade.k_q9[1..5]"] = [float(x) for x in g["q9"]]
+    if inner is not None:
+        p["cascade.K0[1..6]"] = [inner * inner] * 6
+        p["cascade.K1[1..6]"] = [2.0 * inner] * 6
+    return p
+
+
+def _why(row: dict) -> str:
+    if row["status"] != "ok":
+        return f"diverged at {row.get('fail_time_s')}"
+    out = []
+    if not row["balanced"]:
+        out.append(f"unbalanced ({row['final_pendulum_deflection_deg']:.1f} deg)")
+    if not row["within_limits"]:
+        v = json.loads(row["limit_violations"])[0]
+        out.append(f"limit axis {v['axis']} {v['kind']} x{v['ratio']:.2f}")
+    return ", ".join(out) or "ok"
+
+
+def main(argv=None) -> int:
+    from cosim.score import score
+    from cosim.score.protocol import ScoreVariant
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grid")
+    ap.add_argument("--candidate", action="append", default=[])
+    ap.add_argument("--base", default="sr-inverse", choices=sorted(BASES))
+    ap.add_argument("--inner", type=float, action="append", default=None,
+                    help="inner-loop pole p (rad/s): K0 = p^2, K1 = 2p (default: thesis's 22)")
+    ap.add_argument("--axes", default=",".join(PUSH_AXES))
+    ap.add_argument("--levels", action="append", default=[], help="AXIS=v1,v2,...")
+    ap.add_argument("--include-base", action="store_true", help="also score the base's own gains")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args(argv)
+
+    cands = [tuple(float(x) for x in s.split(",")) for s in a.candidate]
+    if a.grid:
+        cands += grid(a.grid)
+    inners = a.inner or [None]
+    axes = a.axes.split(",")
+    levels = {ax: PUSH_LEVELS for ax in axes if ax in PUSH_AXES}
+    for item in a.levels:
+        ax, vals = item.split("=", 1)
+        levels[ax] = [float(v) for v in vals.split(",")]
+
+    variants, meta = [], {}
+    if a.include_base:
+        name = f"base:{a.base}"
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=dict(BASES[a.base])))
+        meta[name] = {"candidate": None, "inner": None, "base": a.base}
+    for c, inner in itertools.product(cands, inners):
+        g, fastest, slowest = design(c)
+        name = f"Q={list(c[:5])},R={c[5]:g},inner={inner}"
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=parameters(g, a.base, inner)))
+        meta[name] = {"candidate": list(c), "inner": inner, "base": a.base,
+                      "k_q8": [round(float(x), 6) for x in g["q8"]], "k_q9": [round(float(x), 6) for x in g["q9"]],
+                      "fastest_pole_rad_s": round(fastest, 3), "slowest_pole_rad_s": round(slowest, 4)}
+
+    import pyarrow.parquet as pq
+    from dask.distributed import Client, LocalCluster
+
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="push-scan-"))
+    with LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True) as cluster, \
+            Client(cluster) as client, open(a.out, "a") as f:
+        for n, v in enumerate(variants):
+            rec = {"name": v.name, **meta[v.name], "axes": {}}
+            for axis in axes:
+                res = score([v], axes=[axis], levels={k: x for k, x in levels.items() if k == axis},
+                            out_dir=tmp / f"{n}-{axis}", client=client, quiet=True, plots=False)
+                ax = res["variants"][0]["axes"][0]
+                table = sorted(pq.read_table(res["results"]).to_pylist(), key=lambda r: r["sample"])
+                assert len(table) == len(ax["levels"])
+                rec["axes"][axis] = {
+                    "levels": ax["levels"], "success": ax["success"],
+                    "largest_level_passed": ax["largest_level_passed"],
+                    "fraction_of_physical_limit": ax.get("fraction_of_physical_limit"),
+                    "why": [_why(r) for r in table],
+                    "min_elbow_deg": [r.get("min_elbow_deg") for r in table],
+                    "final_tool_position_error_mm": [r.get("final_tool_position_error_mm") for r in table],
+                    "final_pendulum_deflection_deg": [r.get("final_pendulum_deflection_deg") for r in table]}
+            f.write(json.dumps(rec) + "\n")
+            f.flush()
+            print(rec["name"], meta[v.name].get("fastest_pole_rad_s"),
+                  {k: x["largest_level_passed"] for k, x in rec["axes"].items()}, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
