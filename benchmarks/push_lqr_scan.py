@@ -30,12 +30,14 @@ from pathlib import Path
 import numpy as np
 
 PUSH_AXES = ["push_px", "push_mx", "push_py", "push_my"]
-#: finer and wider than protocol 1's 0 ... 0.02 N s (the physical limit is 0.15-0.24 N s)
-PUSH_LEVELS = [0.004, 0.006, 0.008, 0.010, 0.012, 0.015, 0.020, 0.025, 0.030, 0.040, 0.050]
+#: protocol 1's levels from 0.004 N s (step 0.002 to 0.02) and wider (the physical limit is
+#: 0.15-0.24 N s): a largest level passed here is one of protocol 1's if it is <= 0.02
+PUSH_LEVELS = [0.004, 0.006, 0.008, 0.010, 0.012, 0.014, 0.016, 0.018, 0.020, 0.025, 0.030, 0.040, 0.050]
 
 BASES = {
     "sr-inverse": {"cascade.sr_lambda_max": 0.1, "cascade.q_r0[4]": 1.35},
     "thesis": {},
+    "sr-only": {"cascade.sr_lambda_max": 0.1},
 }
 
 
@@ -47,7 +49,19 @@ def grid(name: str) -> list[tuple]:
                                                [1.0, 10.0, 100.0], [1.0, 100.0]):
             out.append((qa, 1.0, qp, qv, qp / 3.0, r))
         return out
-    raise SystemExit(f"unknown grid {name!r} (coarse)")
+    if name == "probe":  # one weight at a time moved from the thesis's (5.4) (1, 1, 15, 1, 5; R = 1)
+        t = (1.0, 1.0, 15.0, 1.0, 5.0, 1.0)
+        out = [t]
+        for i, vals in ((0, (10.0, 100.0)), (1, (10.0, 100.0)), (2, (1.5, 150.0)), (3, (10.0, 100.0)),
+                        (4, (0.1, 50.0)), (5, (3.0, 10.0, 30.0))):
+            out += [t[:i] + (v,) + t[i + 1:] for v in vals]
+        return out
+    if name == "rate":  # the probe's winner: heavier pendulum-rate weight, with tool velocity/position
+        return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (3.0, 5.0, 10.0, 20.0, 30.0, 50.0)
+                for qv in (1.0, 10.0, 30.0) for qp in (15.0, 150.0)]
+    if name == "position":  # heavier tool position (and velocity) weight, R = 1
+        return [(1.0, 1.0, qp, qv, qp / 3.0, 1.0) for qp in (150.0, 500.0, 1500.0, 5000.0) for qv in (1.0, 10.0)]
+    raise SystemExit(f"unknown grid {name!r} (probe, rate, coarse, position)")
 
 
 def design(c: tuple):
@@ -91,9 +105,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid")
     ap.add_argument("--candidate", action="append", default=[])
-    ap.add_argument("--base", default="sr-inverse", choices=sorted(BASES))
+    ap.add_argument("--base", default="sr-inverse", choices=sorted(BASES),
+                    help="parameters under the gains: sr-inverse (SR inverse + q_r0[4] = 1.35), "
+                         "sr-only (SR inverse, r0 of 3.22), thesis")
     ap.add_argument("--inner", type=float, action="append", default=None,
                     help="inner-loop pole p (rad/s): K0 = p^2, K1 = 2p (default: thesis's 22)")
+    ap.add_argument("--q4", type=float, action="append", default=None,
+                    help="q_r0[4] of the cascade (rad) instead of the base's (repeatable)")
     ap.add_argument("--axes", default=",".join(PUSH_AXES))
     ap.add_argument("--levels", action="append", default=[], help="AXIS=v1,v2,...")
     ap.add_argument("--include-base", action="store_true", help="also score the base's own gains")
@@ -116,11 +134,14 @@ def main(argv=None) -> int:
         name = f"base:{a.base}"
         variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=dict(BASES[a.base])))
         meta[name] = {"candidate": None, "inner": None, "base": a.base}
-    for c, inner in itertools.product(cands, inners):
+    for c, inner, q4 in itertools.product(cands, inners, a.q4 or [None]):
         g, fastest, slowest = design(c)
-        name = f"Q={list(c[:5])},R={c[5]:g},inner={inner}"
-        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=parameters(g, a.base, inner)))
-        meta[name] = {"candidate": list(c), "inner": inner, "base": a.base,
+        name = f"Q={list(c[:5])},R={c[5]:g},inner={inner},q4={q4}"
+        params = parameters(g, a.base, inner)
+        if q4 is not None:
+            params["cascade.q_r0[4]"] = q4
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=params))
+        meta[name] = {"candidate": list(c), "inner": inner, "base": a.base, "q_r0[4]": q4,
                       "k_q8": [round(float(x), 6) for x in g["q8"]], "k_q9": [round(float(x), 6) for x in g["q9"]],
                       "fastest_pole_rad_s": round(fastest, 3), "slowest_pole_rad_s": round(slowest, 4)}
 

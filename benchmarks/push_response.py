@@ -1,0 +1,130 @@
+"""Tool excursion and recovery time after one push (docs/push-tuning.md).
+
+Runs thesis-stabilization with the pulses of (5.3) replaced by ONE push on the rod end
+(50 ms at 3.5 s, the protocol's push) along a direction, with a variant's cascade parameters,
+and reports from the recorded plant.r (tool attachment point) and q:
+
+- ``tool_excursion_mm``: max |r(t) - r(t_push)| from the push on (Euclidean);
+  ``error_to_r0_at_push_mm``, ``max_error_to_r0_after_push_mm``: |r - r0_cascade| at the push
+  and its max after it; ``tool_peak_speed_m_s``: max |rd| after the push (finite differences
+  of r at 1 ms); ``qd_peak_over_limit``: max |qd_i| / qd_max,i after the push, joints 1-7;
+- ``recovery_time_s``: the earliest time after the push from which on |r - r0_cascade| stays
+  within ``--tol-mm`` (default 5 mm) to the end of the run, minus the push time (null if it
+  never settles); r0_cascade = FK(q_r0) of the variant (the retreated r0 for sr-inverse);
+- ``pendulum_max_deg``: max |q8|, |q9| after the push; ``min_elbow_deg``: min |q4| after it;
+- ``limit_violations`` of the run's metrics (Table A.1).
+
+    nice python -m benchmarks.push_response --variant push-tuned --direction +x --impulse 0.008
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+T_PUSH = 3.5
+DURATION = 0.05
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def scenario_text(cascade: dict, direction: str, impulse: float, stop_time: float) -> str:
+    F = impulse / DURATION
+    sign = 1.0 if direction[0] == "+" else -1.0
+    fx = [sign * F, 0.0] if direction[1] == "x" else [0.0, 0.0]
+    fy = [sign * F, 0.0] if direction[1] == "y" else [0.0, 0.0]
+    casc = ", ".join(f'"{k}" = {_toml_value(v)}' for k, v in cascade.items())
+    return (f'extends = "thesis-stabilization"\nname = "push-response"\nstop_time = {stop_time}\n'
+            f'[fmus.cascade]\nparameters = {{ {casc} }}\n'
+            f'[fmus.disturbance]\nparameters = {{ "t_start[1..2]" = [{T_PUSH}, {stop_time + 1.0}], '
+            f'"duration[1..2]" = [{DURATION}, {DURATION}], "F_x[1..2]" = {_toml_value(fx)}, '
+            f'"F_y[1..2]" = {_toml_value(fy)} }}\n')
+
+
+def response(cascade: dict, direction: str, impulse: float, stop_time: float = 20.0,
+             tol_mm: float = 5.0) -> dict:
+    from cosim.results import run_scenario
+    from pyfmu_controllers.cascade_design import start_position
+    from sip_physics.parameters import load_parameter_set
+
+    tmp = Path(tempfile.mkdtemp(prefix="push-response-"))
+    f = tmp / "push-response.toml"
+    f.write_text(scenario_text(cascade, direction, impulse, stop_time))
+    res = run_scenario(f, out_dir=tmp / "run", quiet=True, plots=False)
+    s = res.series
+    t = s.time
+    r = np.column_stack([s.get(f"plant.r[{i}]") for i in (1, 2, 3)])
+    q = np.column_stack([s.get(f"plant.q[{i}]") for i in range(1, 10)])
+    pset = load_parameter_set()
+    q0 = np.array(pset.q0, float)
+    if "q_r0[4]" in cascade:
+        q0[3] = cascade["q_r0[4]"]
+    r0 = start_position(replace(pset, q0=q0))
+    k0 = int(np.searchsorted(t, T_PUSH))
+    after = slice(k0, None)
+    exc = np.linalg.norm(r[after] - r[k0], axis=1)
+    qd = np.column_stack([s.get(f"plant.qd[{i}]") for i in range(1, 8)])
+    speed = np.linalg.norm(np.diff(r[k0:], axis=0), axis=1) / np.diff(t[k0:])
+    err = np.linalg.norm(r - r0, axis=1) * 1e3
+    outside = np.nonzero(err[after] > tol_mm)[0]
+    if len(outside) == 0:
+        rec = 0.0
+    elif outside[-1] + k0 >= len(t) - 1:
+        rec = None
+    else:
+        rec = float(t[outside[-1] + k0 + 1] - T_PUSH)
+    m = res.metrics
+    return {"direction": direction, "impulse_ns": impulse, "stop_time_s": stop_time,
+            "tool_excursion_mm": round(float(exc.max()) * 1e3, 2),
+            "recovery_time_s": None if rec is None else round(rec, 3), "tol_mm": tol_mm,
+            "error_to_r0_at_push_mm": round(float(err[k0]), 2),
+            "max_error_to_r0_after_push_mm": round(float(err[after].max()), 2),
+            "final_error_to_r0_mm": round(float(err[-1]), 2),
+            "tool_peak_speed_m_s": round(float(speed.max()), 4),
+            "qd_peak_over_limit": [round(float(x), 3) for x in np.abs(qd[after]).max(axis=0) / pset.qd_limit],
+            "pendulum_max_deg": round(float(np.degrees(np.abs(q[after, 7:9]).max())), 3),
+            "min_elbow_deg": round(float(np.degrees(np.abs(q[after, 3]).min())), 2),
+            "within_limits": m.get("within_limits"), "balanced": m.get("balanced"),
+            "limit_violations": m.get("limit_violations")}
+
+
+def main(argv=None) -> int:
+    from cosim.score import shipped_variants
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variant", default="sr-inverse", help="a shipped score variant")
+    ap.add_argument("--candidate", help="instead: q_angle,q_rate,q_position,q_velocity,q_integral,r "
+                    "over --base (benchmarks.push_lqr_scan)")
+    ap.add_argument("--base", default="sr-inverse")
+    ap.add_argument("--inner", type=float, default=None)
+    ap.add_argument("--direction", default="+x", choices=["+x", "-x", "+y", "-y"])
+    ap.add_argument("--impulse", type=float, default=0.006)
+    ap.add_argument("--stop-time", type=float, default=20.0)
+    ap.add_argument("--tol-mm", type=float, default=5.0)
+    a = ap.parse_args(argv)
+    if a.candidate:
+        from .push_lqr_scan import design, parameters
+
+        c = tuple(float(x) for x in a.candidate.split(","))
+        params, name = parameters(design(c)[0], a.base, a.inner), f"{a.base} + {a.candidate}"
+    else:
+        params, name = {x.name: x for x in shipped_variants()}[a.variant].parameters, a.variant
+    cascade = {k.split(".", 1)[1]: x for k, x in params.items() if k.startswith("cascade.")}
+    out = {"variant": name, **response(cascade, a.direction, a.impulse, a.stop_time, a.tol_mm)}
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
