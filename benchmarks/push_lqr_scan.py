@@ -15,6 +15,8 @@ one passed too) and what the first failed level broke::
     nice python -m benchmarks.push_lqr_scan --candidate 1,1,150,10,50,0.1 --inner 22 \
         --axes push_px,push_mx --levels push_px=0.004,0.008 --out /tmp/one.jsonl
 
+    nice python -m benchmarks.push_lqr_scan --print-gains 1,100,150,10,50,1   # push-tuned's gains
+
 A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
 """
 
@@ -59,9 +61,12 @@ def grid(name: str) -> list[tuple]:
     if name == "rate":  # the probe's winner: heavier pendulum-rate weight, with tool velocity/position
         return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (3.0, 5.0, 10.0, 20.0, 30.0, 50.0)
                 for qv in (1.0, 10.0, 30.0) for qp in (15.0, 150.0)]
+    if name == "refine":  # around the rate grid's best (1, 50, 150, 10, 50; R = 1)
+        return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (50.0, 100.0) for qp in (150.0, 500.0)
+                for qv in (10.0, 30.0)] + [(1.0, 50.0, 150.0, 10.0, 50.0, r) for r in (0.5, 2.0)]
     if name == "position":  # heavier tool position (and velocity) weight, R = 1
         return [(1.0, 1.0, qp, qv, qp / 3.0, 1.0) for qp in (150.0, 500.0, 1500.0, 5000.0) for qv in (1.0, 10.0)]
-    raise SystemExit(f"unknown grid {name!r} (probe, rate, coarse, position)")
+    raise SystemExit(f"unknown grid {name!r} (probe, rate, refine, coarse, position)")
 
 
 def design(c: tuple):
@@ -84,6 +89,17 @@ def parameters(g: dict, base: str, inner: float | None) -> dict:
         p["cascade.K0[1..6]"] = [inner * inner] * 6
         p["cascade.K1[1..6]"] = [2.0 * inner] * 6
     return p
+
+
+def _toml(v) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
+
+
+def gains_toml(c: tuple, base: str = "sr-inverse") -> str:
+    """``parameters = { ... }`` of a score variant: the base's parameters and the candidate's
+    k_q8, k_q9 of (4.16) in full precision (repr of the float64 of :func:`design`)."""
+    p = parameters(design(c)[0], base, None)
+    return "parameters = { " + ", ".join(f'"{k}" = {_toml(v)}' for k, v in p.items()) + " }"
 
 
 def _why(row: dict) -> str:
@@ -116,8 +132,16 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", action="append", default=[], help="AXIS=v1,v2,...")
     ap.add_argument("--include-base", action="store_true", help="also score the base's own gains")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out")
+    ap.add_argument("--print-gains", metavar="CANDIDATE",
+                    help="only print the gains of one candidate (full precision) as the TOML of a "
+                         "score variant's parameters over --base, and exit (cosim/score/variants.toml)")
     a = ap.parse_args(argv)
+    if a.print_gains:
+        print(gains_toml(tuple(float(x) for x in a.print_gains.split(",")), a.base))
+        return 0
+    if not a.out:
+        ap.error("--out is required (unless --print-gains)")
 
     cands = [tuple(float(x) for x in s.split(",")) for s in a.candidate]
     if a.grid:
