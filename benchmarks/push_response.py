@@ -4,17 +4,20 @@ Runs thesis-stabilization with the pulses of (5.3) replaced by ONE push on the r
 (50 ms at 3.5 s, the protocol's push) along a direction, with a variant's cascade parameters,
 and reports from the recorded plant.r (tool attachment point) and q:
 
-- ``tool_excursion_mm``: max |r(t) - r(t_push)| from the push on (Euclidean);
-  ``error_to_r0_at_push_mm``, ``max_error_to_r0_after_push_mm``: |r - r0_cascade| at the push
-  and its max after it; ``tool_peak_speed_m_s``: max |rd| after the push (finite differences
-  of r at 1 ms); ``qd_peak_over_limit``: max |qd_i| / qd_max,i after the push, joints 1-7;
-- ``recovery_time_s``: the earliest time after the push from which on |r - r0_cascade| stays
-  within ``--tol-mm`` (default 5 mm) to the end of the run, minus the push time (null if it
-  never settles); r0_cascade = FK(q_r0) of the variant (the retreated r0 for sr-inverse);
+- ``tool_excursion_mm``: max |r(t) - r_ref(t)| from the push on (Euclidean), r_ref the same
+  run without the push (the tool still drifts toward r0 after the hand-over, and by the limit
+  cycle: that motion is not the push's); ``recovery_time_s``: the earliest time after the push
+  from which on |r - r_ref| stays within ``--tol-mm`` (default 5 mm) to the end of the run,
+  minus the push time (null if it never settles);
+- ``error_to_r0_at_push_mm``, ``max_error_to_r0_after_push_mm``, ``final_error_to_r0_mm``:
+  |r - r0_cascade|, r0_cascade = FK(q_r0) of the variant (the retreated r0 for sr-inverse);
+  ``tool_peak_speed_m_s``: max |rd| after the push (finite differences of r at 1 ms);
+  ``qd_peak_over_limit``: max |qd_i| / qd_max,i after the push, joints 1-7 (Table A.1);
 - ``pendulum_max_deg``: max |q8|, |q9| after the push; ``min_elbow_deg``: min |q4| after it;
 - ``limit_violations`` of the run's metrics (Table A.1).
 
-    nice python -m benchmarks.push_response --variant push-tuned --direction +x --impulse 0.008
+    nice python -m benchmarks.push_response --variant push-tuned --direction=+x --impulse 0.008
+    nice python -m benchmarks.push_response --variant push-tuned --direction=-y --impulse 0.016
 """
 
 from __future__ import annotations
@@ -59,12 +62,17 @@ def response(cascade: dict, direction: str, impulse: float, stop_time: float = 2
     from sip_physics.parameters import load_parameter_set
 
     tmp = Path(tempfile.mkdtemp(prefix="push-response-"))
-    f = tmp / "push-response.toml"
-    f.write_text(scenario_text(cascade, direction, impulse, stop_time))
-    res = run_scenario(f, out_dir=tmp / "run", quiet=True, plots=False)
-    s = res.series
+    runs = {}
+    for key, imp in (("push", impulse), ("ref", 0.0)):
+        f = tmp / f"push-response-{key}.toml"
+        f.write_text(scenario_text(cascade, direction, imp, stop_time))
+        runs[key] = run_scenario(f, out_dir=tmp / key, quiet=True, plots=False)
+    res, s, s_ref = runs["push"], runs["push"].series, runs["ref"].series
     t = s.time
+    if not np.array_equal(t, s_ref.time):
+        raise RuntimeError("push_response: the run with and the run without the push have different time grids")
     r = np.column_stack([s.get(f"plant.r[{i}]") for i in (1, 2, 3)])
+    r_ref = np.column_stack([s_ref.get(f"plant.r[{i}]") for i in (1, 2, 3)])
     q = np.column_stack([s.get(f"plant.q[{i}]") for i in range(1, 10)])
     pset = load_parameter_set()
     q0 = np.array(pset.q0, float)
@@ -73,11 +81,11 @@ def response(cascade: dict, direction: str, impulse: float, stop_time: float = 2
     r0 = start_position(replace(pset, q0=q0))
     k0 = int(np.searchsorted(t, T_PUSH))
     after = slice(k0, None)
-    exc = np.linalg.norm(r[after] - r[k0], axis=1)
+    dev = np.linalg.norm(r - r_ref, axis=1) * 1e3
     qd = np.column_stack([s.get(f"plant.qd[{i}]") for i in range(1, 8)])
     speed = np.linalg.norm(np.diff(r[k0:], axis=0), axis=1) / np.diff(t[k0:])
     err = np.linalg.norm(r - r0, axis=1) * 1e3
-    outside = np.nonzero(err[after] > tol_mm)[0]
+    outside = np.nonzero(dev[after] > tol_mm)[0]
     if len(outside) == 0:
         rec = 0.0
     elif outside[-1] + k0 >= len(t) - 1:
@@ -86,7 +94,8 @@ def response(cascade: dict, direction: str, impulse: float, stop_time: float = 2
         rec = float(t[outside[-1] + k0 + 1] - T_PUSH)
     m = res.metrics
     return {"direction": direction, "impulse_ns": impulse, "stop_time_s": stop_time,
-            "tool_excursion_mm": round(float(exc.max()) * 1e3, 2),
+            "tool_excursion_mm": round(float(dev[after].max()), 3),
+            "deviation_before_push_mm": round(float(dev[:k0].max()), 6),
             "recovery_time_s": None if rec is None else round(rec, 3), "tol_mm": tol_mm,
             "error_to_r0_at_push_mm": round(float(err[k0]), 2),
             "max_error_to_r0_after_push_mm": round(float(err[after].max()), 2),
