@@ -15,7 +15,7 @@ one passed too) and what the first failed level broke::
     nice python -m benchmarks.push_lqr_scan --candidate 1,1,150,10,50,0.1 --inner 22 \
         --axes push_px,push_mx --levels push_px=0.004,0.008 --out /tmp/one.jsonl
 
-    nice python -m benchmarks.push_lqr_scan --print-gains 1,100,150,10,50,1   # push-tuned's gains
+    nice python -m benchmarks.push_lqr_scan --print-gains 1,150,150,10,50,1   # push-tuned's gains
 
 A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
 """
@@ -64,9 +64,11 @@ def grid(name: str) -> list[tuple]:
     if name == "refine":  # around the rate grid's best (1, 50, 150, 10, 50; R = 1)
         return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (50.0, 100.0) for qp in (150.0, 500.0)
                 for qv in (10.0, 30.0)] + [(1.0, 50.0, 150.0, 10.0, 50.0, r) for r in (0.5, 2.0)]
+    if name == "refine2":  # pendulum-rate weight beyond refine's 100
+        return [(1.0, qr, 150.0, qv, 50.0, 1.0) for qr in (150.0, 200.0, 300.0) for qv in (10.0, 30.0)]
     if name == "position":  # heavier tool position (and velocity) weight, R = 1
         return [(1.0, 1.0, qp, qv, qp / 3.0, 1.0) for qp in (150.0, 500.0, 1500.0, 5000.0) for qv in (1.0, 10.0)]
-    raise SystemExit(f"unknown grid {name!r} (probe, rate, refine, coarse, position)")
+    raise SystemExit(f"unknown grid {name!r} (probe, rate, refine, refine2, coarse, position)")
 
 
 def design(c: tuple):

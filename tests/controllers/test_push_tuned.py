@@ -21,7 +21,7 @@ from pyfmu_controllers import weights as W
 
 from . import common as C
 
-Q_PUSH = np.diag([1.0, 100.0, 150.0, 10.0, 50.0])  # the variant's description
+Q_PUSH = np.diag([1.0, 150.0, 150.0, 10.0, 50.0])  # the variant's description
 R_PUSH = np.array([[1.0]])
 ROWS = {"q8": ([0, 2, 5, 8], 1), "q9": ([1, 3, 4, 7], 0)}  # (4.12), (4.14): state rows, rdd column
 
@@ -43,7 +43,7 @@ def _independent_gains(Q, R) -> dict[str, np.ndarray]:
 def test_push_tuned_gains_are_dlqr_of_the_stated_weights():
     v = {x.name: x for x in shipped_variants()}["push-tuned"]
     # the description states the weights the gains come from
-    assert "Q = diag(1, 100, 150, 10, 50), R = 1" in v.description
+    assert "Q = diag(1, 150, 150, 10, 50), R = 1" in v.description
     ref = _independent_gains(Q_PUSH, R_PUSH)
     for name in ("q8", "q9"):
         k = np.array(v.parameters[f"cascade.k_{name}[1..5]"], float)
@@ -51,13 +51,13 @@ def test_push_tuned_gains_are_dlqr_of_the_stated_weights():
     # on top of sr-inverse, nothing else changed
     sr = {x.name: x for x in shipped_variants()}["sr-inverse"].parameters
     assert {k: x for k, x in v.parameters.items() if not k.startswith("cascade.k_q")} == sr
-    # the closed outer loops are stable (|z| < 1); the fastest pole |ln z| / Ts is 55.9 rad/s
-    # (q9; q8: 52.8), against 10.6 rad/s for (5.4) and the inner loop's 22 rad/s of (5.5)
+    # the closed outer loops are stable (|z| < 1); the fastest pole |ln z| / Ts is 68.1 rad/s
+    # (q9; q8: 64.2), against 10.6 rad/s for (5.4) and the inner loop's 22 rad/s of (5.5)
     ev = cd.closed_loop_eigenvalues({n: np.array(v.parameters[f"cascade.k_{n}[1..5]"]) for n in ("q8", "q9")},
                                     C.pset())
     fastest = {n: max(abs(np.log(ev[n].astype(complex)))) / W.TS for n in ("q8", "q9")}
     assert all(np.abs(ev[n]).max() < 1.0 for n in ("q8", "q9"))
-    assert fastest["q9"] == pytest.approx(55.9, abs=0.1) and fastest["q8"] == pytest.approx(52.8, abs=0.1)
+    assert fastest["q9"] == pytest.approx(68.1, abs=0.1) and fastest["q8"] == pytest.approx(64.2, abs=0.1)
 
 
 def test_scan_thesis_row_is_the_thesis_design():
@@ -71,7 +71,7 @@ def test_scan_thesis_row_is_the_thesis_design():
         assert np.allclose(g[name], ref[name], rtol=1e-9, atol=0.0)
     assert g["q8"][0] == pytest.approx(-31.822, abs=1e-3)  # the cascade FMU's default k_q8[1]
     assert fastest == pytest.approx(10.58, abs=0.01)
-    line = gains_toml((1.0, 100.0, 150.0, 10.0, 50.0, 1.0))
+    line = gains_toml((1.0, 150.0, 150.0, 10.0, 50.0, 1.0))
     assert line in VARIANTS_FILE.read_text()
 
 
