@@ -15,6 +15,7 @@ one passed too) and what the first failed level broke::
     nice python -m benchmarks.push_lqr_scan --candidate 1,1,150,10,50,0.1 --inner 22 \
         --axes push_px,push_mx --levels push_px=0.004,0.008 --out /tmp/one.jsonl
 
+    python -m benchmarks.push_lqr_scan --table results/push-scan/coarse.jsonl   # markdown
     nice python -m benchmarks.push_lqr_scan --print-gains 1,150,150,10,50,1   # push-tuned's gains
 
 A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
@@ -104,6 +105,29 @@ def gains_toml(c: tuple, base: str = "sr-inverse") -> str:
     return "parameters = { " + ", ".join(f'"{k}" = {_toml(v)}' for k, v in p.items()) + " }"
 
 
+def table(recs: list[dict]) -> str:
+    """Markdown: one row per scan record (weights, fastest outer pole, largest push passed per
+    axis, the first failed level's cause per axis), in the order given."""
+    axes = [ax for ax in PUSH_AXES if any(ax in r["axes"] for r in recs)]
+    head = ["q_angle", "q_rate", "q_position", "q_velocity", "q_integral", "R", "fastest pole [rad/s]"]
+    out = ["| " + " | ".join(head + [f"{ax} [N s]" for ax in axes] + ["first failure"]) + " |",
+           "|" + "---|" * (len(head) + len(axes) + 1)]
+    for r in recs:
+        c = r["candidate"]
+        cells = ["base" if c is None else f"{x:g}" for x in (c or [None] * 6)]
+        cells.append("" if r.get("fastest_pole_rad_s") is None else f"{r['fastest_pole_rad_s']:.1f}")
+        why = []
+        for ax in axes:
+            x = r["axes"].get(ax)
+            cells.append("" if x is None else f"{x['largest_level_passed']}")
+            if x is not None:
+                bad = [(lv, w) for lv, ok, w in zip(x["levels"], x["success"], x["why"]) if not ok]
+                if bad:
+                    why.append(f"{ax[5:]} {bad[0][0]:g}: {bad[0][1]}")
+        out.append("| " + " | ".join(cells + ["; ".join(why)]) + " |")
+    return "\n".join(out)
+
+
 def _why(row: dict) -> str:
     if row["status"] != "ok":
         return f"diverged at {row.get('fail_time_s')}"
@@ -138,7 +162,12 @@ def main(argv=None) -> int:
     ap.add_argument("--print-gains", metavar="CANDIDATE",
                     help="only print the gains of one candidate (full precision) as the TOML of a "
                          "score variant's parameters over --base, and exit (cosim/score/variants.toml)")
+    ap.add_argument("--table", nargs="+", metavar="JSONL",
+                    help="only print the markdown table of earlier scans' JSON lines, and exit")
     a = ap.parse_args(argv)
+    if a.table:
+        print(table([json.loads(x) for f in a.table for x in Path(f).read_text().splitlines() if x.strip()]))
+        return 0
     if a.print_gains:
         print(gains_toml(tuple(float(x) for x in a.print_gains.split(",")), a.base))
         return 0
@@ -184,16 +213,16 @@ def main(argv=None) -> int:
                 res = score([v], axes=[axis], levels={k: x for k, x in levels.items() if k == axis},
                             out_dir=tmp / f"{n}-{axis}", client=client, quiet=True, plots=False)
                 ax = res["variants"][0]["axes"][0]
-                table = sorted(pq.read_table(res["results"]).to_pylist(), key=lambda r: r["sample"])
-                assert len(table) == len(ax["levels"])
+                runs = sorted(pq.read_table(res["results"]).to_pylist(), key=lambda r: r["sample"])
+                assert len(runs) == len(ax["levels"])
                 rec["axes"][axis] = {
                     "levels": ax["levels"], "success": ax["success"],
                     "largest_level_passed": ax["largest_level_passed"],
                     "fraction_of_physical_limit": ax.get("fraction_of_physical_limit"),
-                    "why": [_why(r) for r in table],
-                    "min_elbow_deg": [r.get("min_elbow_deg") for r in table],
-                    "final_tool_position_error_mm": [r.get("final_tool_position_error_mm") for r in table],
-                    "final_pendulum_deflection_deg": [r.get("final_pendulum_deflection_deg") for r in table]}
+                    "why": [_why(r) for r in runs],
+                    "min_elbow_deg": [r.get("min_elbow_deg") for r in runs],
+                    "final_tool_position_error_mm": [r.get("final_tool_position_error_mm") for r in runs],
+                    "final_pendulum_deflection_deg": [r.get("final_pendulum_deflection_deg") for r in runs]}
             f.write(json.dumps(rec) + "\n")
             f.flush()
             print(rec["name"], meta[v.name].get("fastest_pole_rad_s"),

@@ -46,6 +46,9 @@ def test_push_lqr_scan_thesis_row_smoke(project_fmus, tmp_path):
     assert ax["largest_level_passed"] == 0.004
     limit = json.loads((ROOT / "cosim" / "score" / "physical_limit.json").read_text())["push_impulse_ns"]["+x"]
     assert ax["fraction_of_physical_limit"] == pytest.approx(0.004 / limit, rel=1e-9)
+    from benchmarks.push_lqr_scan import table
+
+    assert table([rec]).splitlines()[2] == "| 1 | 1 | 15 | 1 | 5 | 1 | 10.6 | 0.004 |  |"
 
 
 def test_push_response_tiny_push_smoke(project_fmus):
