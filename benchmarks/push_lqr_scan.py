@@ -154,6 +154,8 @@ def main(argv=None) -> int:
                     help="inner-loop pole p (rad/s): K0 = p^2, K1 = 2p (default: thesis's 22)")
     ap.add_argument("--q4", type=float, action="append", default=None,
                     help="q_r0[4] of the cascade (rad) instead of the base's (repeatable)")
+    ap.add_argument("--protocol", default=None,
+                    help="a protocol of cosim score (default: protocol 1); e.g. 2 for its noise axes")
     ap.add_argument("--axes", default=",".join(PUSH_AXES))
     ap.add_argument("--levels", action="append", default=[], help="AXIS=v1,v2,...")
     ap.add_argument("--include-base", action="store_true", help="also score the base's own gains")
@@ -210,7 +212,8 @@ def main(argv=None) -> int:
         for n, v in enumerate(variants):
             rec = {"name": v.name, **meta[v.name], "axes": {}}
             for axis in axes:
-                res = score([v], axes=[axis], levels={k: x for k, x in levels.items() if k == axis},
+                res = score([v], protocol=a.protocol, axes=[axis],
+                            levels={k: x for k, x in levels.items() if k == axis},
                             out_dir=tmp / f"{n}-{axis}", client=client, quiet=True, plots=False)
                 ax = res["variants"][0]["axes"][0]
                 runs = sorted(pq.read_table(res["results"]).to_pylist(), key=lambda r: r["sample"])
