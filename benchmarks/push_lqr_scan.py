@@ -1,0 +1,237 @@
+"""Scan of the cascade's outer-loop LQR weights against pushes (docs/push-tuning.md).
+
+Each candidate is the thesis's own design procedure of (5.4): the discrete LQR of the
+pendulum-on-a-point-mass subsystems (4.15) with the integrator state, by
+:func:`pyfmu_controllers.cascade_design.outer_gains`, with diagonal weights
+Q = diag(q_angle, q_rate, q_position, q_velocity, q_integral), R = r (the same for q8 and q9),
+optionally with the inner loop's poles of (4.22) moved from -22 to -p (K0 = p^2, K1 = 2 p).
+Its gains go into a score variant over a base (default `sr-inverse`: its r0 retreat and SR
+inverse) and `cosim score` runs the push axes (and any others) at the given levels. One JSON
+line per candidate: weights, gains, the fastest closed-loop pole of the outer design
+(|ln z| / Ts, rad/s), per axis the levels, successes, the largest level passed (every smaller
+one passed too) and what the first failed level broke::
+
+    nice python -m benchmarks.push_lqr_scan --grid coarse --out results/push-scan/coarse.jsonl
+    nice python -m benchmarks.push_lqr_scan --candidate 1,1,150,10,50,0.1 --inner 22 \
+        --axes push_px,push_mx --levels push_px=0.004,0.008 --out /tmp/one.jsonl
+
+    python -m benchmarks.push_lqr_scan --table results/push-scan/coarse.jsonl   # markdown
+    nice python -m benchmarks.push_lqr_scan --print-gains 1,150,150,10,50,1   # push-tuned's gains
+
+A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+PUSH_AXES = ["push_px", "push_mx", "push_py", "push_my"]
+#: protocol 1's levels from 0.004 N s (step 0.002 to 0.02) and wider (the physical limit is
+#: 0.15-0.24 N s): a largest level passed here is one of protocol 1's if it is <= 0.02
+PUSH_LEVELS = [0.004, 0.006, 0.008, 0.010, 0.012, 0.014, 0.016, 0.018, 0.020, 0.025, 0.030, 0.040, 0.050]
+
+BASES = {
+    "sr-inverse": {"cascade.sr_lambda_max": 0.1, "cascade.q_r0[4]": 1.35},
+    "thesis": {},
+    "sr-only": {"cascade.sr_lambda_max": 0.1},
+}
+
+
+def grid(name: str) -> list[tuple]:
+    """Named candidate grids (q_angle, q_rate, q_position, q_velocity, q_integral, r)."""
+    if name == "coarse":
+        out = []
+        for r, qp, qv, qa in itertools.product([1.0, 0.1, 0.01], [15.0, 150.0, 1500.0],
+                                               [1.0, 10.0, 100.0], [1.0, 100.0]):
+            out.append((qa, 1.0, qp, qv, qp / 3.0, r))
+        return out
+    if name == "probe":  # one weight at a time moved from the thesis's (5.4) (1, 1, 15, 1, 5; R = 1)
+        t = (1.0, 1.0, 15.0, 1.0, 5.0, 1.0)
+        out = [t]
+        for i, vals in ((0, (10.0, 100.0)), (1, (10.0, 100.0)), (2, (1.5, 150.0)), (3, (10.0, 100.0)),
+                        (4, (0.1, 50.0)), (5, (3.0, 10.0, 30.0))):
+            out += [t[:i] + (v,) + t[i + 1:] for v in vals]
+        return out
+    if name == "rate":  # the probe's winner: heavier pendulum-rate weight, with tool velocity/position
+        return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (3.0, 5.0, 10.0, 20.0, 30.0, 50.0)
+                for qv in (1.0, 10.0, 30.0) for qp in (15.0, 150.0)]
+    if name == "refine":  # around the rate grid's best (1, 50, 150, 10, 50; R = 1)
+        return [(1.0, qr, qp, qv, qp / 3.0, 1.0) for qr in (50.0, 100.0) for qp in (150.0, 500.0)
+                for qv in (10.0, 30.0)] + [(1.0, 50.0, 150.0, 10.0, 50.0, r) for r in (0.5, 2.0)]
+    if name == "refine2":  # pendulum-rate weight beyond refine's 100
+        return [(1.0, qr, 150.0, qv, 50.0, 1.0) for qr in (150.0, 200.0, 300.0) for qv in (10.0, 30.0)]
+    if name == "position":  # heavier tool position (and velocity) weight, R = 1
+        return [(1.0, 1.0, qp, qv, qp / 3.0, 1.0) for qp in (150.0, 500.0, 1500.0, 5000.0) for qv in (1.0, 10.0)]
+    raise SystemExit(f"unknown grid {name!r} (probe, rate, refine, refine2, coarse, position)")
+
+
+def design(c: tuple):
+    from pyfmu_controllers import cascade_design as cd
+    from pyfmu_controllers import weights as W
+
+    w = cd.diagonal_weights(*c, source="scan")
+    g = cd.outer_gains(w)
+    ev = cd.closed_loop_eigenvalues(g)
+    fastest = max(float(np.max(np.abs(np.log(e.astype(complex))))) / W.TS for e in ev.values())
+    slowest = min(float(np.min(np.abs(np.log(e.astype(complex))))) / W.TS for e in ev.values())
+    return g, fastest, slowest
+
+
+def parameters(g: dict, base: str, inner: float | None) -> dict:
+    p = dict(BASES[base])
+    p["cascade.k_q8[1..5]"] = [float(x) for x in g["q8"]]
+    p["cascade.k_q9[1..5]"] = [float(x) for x in g["q9"]]
+    if inner is not None:
+        p["cascade.K0[1..6]"] = [inner * inner] * 6
+        p["cascade.K1[1..6]"] = [2.0 * inner] * 6
+    return p
+
+
+def _toml(v) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
+
+
+def gains_toml(c: tuple, base: str = "sr-inverse") -> str:
+    """``parameters = { ... }`` of a score variant: the base's parameters and the candidate's
+    k_q8, k_q9 of (4.16) in full precision (repr of the float64 of :func:`design`)."""
+    p = parameters(design(c)[0], base, None)
+    return "parameters = { " + ", ".join(f'"{k}" = {_toml(v)}' for k, v in p.items()) + " }"
+
+
+def table(recs: list[dict]) -> str:
+    """Markdown: one row per scan record (weights, fastest outer pole, largest push passed per
+    axis, the first failed level's cause per axis), in the order given."""
+    axes = [ax for ax in PUSH_AXES if any(ax in r["axes"] for r in recs)]
+    head = ["q_angle", "q_rate", "q_position", "q_velocity", "q_integral", "R", "fastest pole [rad/s]"]
+    out = ["| " + " | ".join(head + [f"{ax} [N s]" for ax in axes] + ["first failure"]) + " |",
+           "|" + "---|" * (len(head) + len(axes) + 1)]
+    for r in recs:
+        c = r["candidate"]
+        cells = ["base" if c is None else f"{x:g}" for x in (c or [None] * 6)]
+        cells.append("" if r.get("fastest_pole_rad_s") is None else f"{r['fastest_pole_rad_s']:.1f}")
+        why = []
+        for ax in axes:
+            x = r["axes"].get(ax)
+            cells.append("" if x is None else f"{x['largest_level_passed']}")
+            if x is not None:
+                bad = [(lv, w) for lv, ok, w in zip(x["levels"], x["success"], x["why"]) if not ok]
+                if bad:
+                    why.append(f"{ax[5:]} {bad[0][0]:g}: {bad[0][1]}")
+        out.append("| " + " | ".join(cells + ["; ".join(why)]) + " |")
+    return "\n".join(out)
+
+
+def _why(row: dict) -> str:
+    if row["status"] != "ok":
+        return f"diverged at {row.get('fail_time_s')}"
+    out = []
+    if not row["balanced"]:
+        out.append(f"unbalanced ({row['final_pendulum_deflection_deg']:.1f} deg)")
+    if not row["within_limits"]:
+        v = json.loads(row["limit_violations"])[0]
+        out.append(f"limit axis {v['axis']} {v['kind']} x{v['ratio']:.2f}")
+    return ", ".join(out) or "ok"
+
+
+def main(argv=None) -> int:
+    from cosim.score import score
+    from cosim.score.protocol import ScoreVariant
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grid")
+    ap.add_argument("--candidate", action="append", default=[])
+    ap.add_argument("--base", default="sr-inverse", choices=sorted(BASES),
+                    help="parameters under the gains: sr-inverse (SR inverse + q_r0[4] = 1.35), "
+                         "sr-only (SR inverse, r0 of 3.22), thesis")
+    ap.add_argument("--inner", type=float, action="append", default=None,
+                    help="inner-loop pole p (rad/s): K0 = p^2, K1 = 2p (default: thesis's 22)")
+    ap.add_argument("--q4", type=float, action="append", default=None,
+                    help="q_r0[4] of the cascade (rad) instead of the base's (repeatable)")
+    ap.add_argument("--protocol", default=None,
+                    help="a protocol of cosim score (default: protocol 1); e.g. 2 for its noise axes")
+    ap.add_argument("--axes", default=",".join(PUSH_AXES))
+    ap.add_argument("--levels", action="append", default=[], help="AXIS=v1,v2,...")
+    ap.add_argument("--include-base", action="store_true", help="also score the base's own gains")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out")
+    ap.add_argument("--print-gains", metavar="CANDIDATE",
+                    help="only print the gains of one candidate (full precision) as the TOML of a "
+                         "score variant's parameters over --base, and exit (cosim/score/variants.toml)")
+    ap.add_argument("--table", nargs="+", metavar="JSONL",
+                    help="only print the markdown table of earlier scans' JSON lines, and exit")
+    a = ap.parse_args(argv)
+    if a.table:
+        print(table([json.loads(x) for f in a.table for x in Path(f).read_text().splitlines() if x.strip()]))
+        return 0
+    if a.print_gains:
+        print(gains_toml(tuple(float(x) for x in a.print_gains.split(",")), a.base))
+        return 0
+    if not a.out:
+        ap.error("--out is required (unless --print-gains)")
+
+    cands = [tuple(float(x) for x in s.split(",")) for s in a.candidate]
+    if a.grid:
+        cands += grid(a.grid)
+    inners = a.inner or [None]
+    axes = a.axes.split(",")
+    levels = {ax: PUSH_LEVELS for ax in axes if ax in PUSH_AXES}
+    for item in a.levels:
+        ax, vals = item.split("=", 1)
+        levels[ax] = [float(v) for v in vals.split(",")]
+
+    variants, meta = [], {}
+    if a.include_base:
+        name = f"base:{a.base}"
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=dict(BASES[a.base])))
+        meta[name] = {"candidate": None, "inner": None, "base": a.base}
+    for c, inner, q4 in itertools.product(cands, inners, a.q4 or [None]):
+        g, fastest, slowest = design(c)
+        name = f"Q={list(c[:5])},R={c[5]:g},inner={inner},q4={q4}"
+        params = parameters(g, a.base, inner)
+        if q4 is not None:
+            params["cascade.q_r0[4]"] = q4
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=params))
+        meta[name] = {"candidate": list(c), "inner": inner, "base": a.base, "q_r0[4]": q4,
+                      "k_q8": [round(float(x), 6) for x in g["q8"]], "k_q9": [round(float(x), 6) for x in g["q9"]],
+                      "fastest_pole_rad_s": round(fastest, 3), "slowest_pole_rad_s": round(slowest, 4)}
+
+    import pyarrow.parquet as pq
+    from dask.distributed import Client, LocalCluster
+
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="push-scan-"))
+    with LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True) as cluster, \
+            Client(cluster) as client, open(a.out, "a") as f:
+        for n, v in enumerate(variants):
+            rec = {"name": v.name, **meta[v.name], "axes": {}}
+            for axis in axes:
+                res = score([v], protocol=a.protocol, axes=[axis],
+                            levels={k: x for k, x in levels.items() if k == axis},
+                            out_dir=tmp / f"{n}-{axis}", client=client, quiet=True, plots=False)
+                ax = res["variants"][0]["axes"][0]
+                runs = sorted(pq.read_table(res["results"]).to_pylist(), key=lambda r: r["sample"])
+                assert len(runs) == len(ax["levels"])
+                rec["axes"][axis] = {
+                    "levels": ax["levels"], "success": ax["success"],
+                    "largest_level_passed": ax["largest_level_passed"],
+                    "fraction_of_physical_limit": ax.get("fraction_of_physical_limit"),
+                    "why": [_why(r) for r in runs],
+                    "min_elbow_deg": [r.get("min_elbow_deg") for r in runs],
+                    "final_tool_position_error_mm": [r.get("final_tool_position_error_mm") for r in runs],
+                    "final_pendulum_deflection_deg": [r.get("final_pendulum_deflection_deg") for r in runs]}
+            f.write(json.dumps(rec) + "\n")
+            f.flush()
+            print(rec["name"], meta[v.name].get("fastest_pole_rad_s"),
+                  {k: x["largest_level_passed"] for k, x in rec["axes"].items()}, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
