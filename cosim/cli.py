@@ -115,6 +115,13 @@ def _parser() -> argparse.ArgumentParser:
     lm.add_argument("--workers", type=int, default=1, help="processes for the four push directions (default 1)")
     lm.add_argument("--fast-trajectory", action="store_true",
                     help="compute the fast swing-up trajectory artifact instead (SwingUpLQRFast)")
+    lm.add_argument("--smooth", action="store_true",
+                    help="with --fast-trajectory: the smooth variant with joint acceleration bounds "
+                    "(SwingUpLQRSmooth, pyfmu_controllers/data/swingup_smooth_trajectory.npz)")
+    lm.add_argument("--lag-fraction", type=float, default=None,
+                    help="with --smooth: a_i = FRACTION qd_max_i / T1 (default 0.2; docs/physical-limit.md)")
+    lm.add_argument("--pendulum-accel", type=float, default=None,
+                    help="with --smooth: |qdd_8|, |qdd_9| <= this (rad/s^2; default 77, 0: unbounded)")
     lm.add_argument("--json", action="store_true", help="also print the result as one JSON object")
     lm.add_argument("--quiet", action="store_true", help="no progress output")
 

@@ -37,11 +37,13 @@ DEFINITION_MODULES: dict[str, tuple[str, ...]] = {
     "SwingUpLQR": _TVLQR,
     "SwingUpLQRExperiment": _TVLQR,
     "SwingUpLQRFast": _TVLQR + ("pyfmu_controllers.fast_swingup",),
+    "SwingUpLQRSmooth": _TVLQR + ("pyfmu_controllers.fast_swingup",),
 }
 FMU_NAMES = tuple(DEFINITION_MODULES)
 TVLQR_NAMES = ("SwingUpLQR", "SwingUpLQRExperiment")
 # TVLQRs around other committed trajectories: FMU name -> artifact (relative to ROOT)
-TRAJECTORY_VARIANTS = {"SwingUpLQRFast": "pyfmu_controllers/data/swingup_fast_trajectory.npz"}
+TRAJECTORY_VARIANTS = {"SwingUpLQRFast": "pyfmu_controllers/data/swingup_fast_trajectory.npz",
+                       "SwingUpLQRSmooth": "pyfmu_controllers/data/swingup_smooth_trajectory.npz"}
 _CONTROLLER_CATALOG = "fmu_catalog.controllers"  # builds every controller definition
 
 

@@ -68,7 +68,8 @@ def controller_definitions(pset: ParameterSet | None = None, trajectory=None,
                            variants=()) -> dict[str, Component]:
     """Every controller FMU definition; TVLQRs only when a trajectory is given; ``variants``:
     TVLQRs around their own committed trajectories (``SwingUpLQRFast``: the free-final-time
-    swing-up of :mod:`pyfmu_controllers.fast_swingup`, weights (5.1))."""
+    swing-up of :mod:`pyfmu_controllers.fast_swingup`, weights (5.1); ``SwingUpLQRSmooth``: the
+    same with joint acceleration bounds, weights (5.1))."""
     pset = pset or load_parameter_set()
     upright = _measured_starts(pset, pendulum=(0.0, 0.0))
     defs = {
@@ -90,4 +91,9 @@ def controller_definitions(pset: ParameterSet | None = None, trajectory=None,
         # the held last row at rest (static torque): the trajectory ends braking
         defs["SwingUpLQRFast"] = swingup_definition(pset, held_at_rest(load_fast_trajectory(pset), pset),
                                                     W.TVLQR_SIMULATION, "SwingUpLQRFast")
+    if "SwingUpLQRSmooth" in variants:
+        from pyfmu_controllers.fast_swingup import held_at_rest, load_smooth_trajectory
+
+        defs["SwingUpLQRSmooth"] = swingup_definition(pset, held_at_rest(load_smooth_trajectory(pset), pset),
+                                                      W.TVLQR_SIMULATION, "SwingUpLQRSmooth")
     return defs

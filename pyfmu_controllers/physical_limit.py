@@ -421,10 +421,14 @@ class MinTimeSwingUp:
     swing-up problem of 3.3 on ``n`` equidistant nodes, h = t1 / (n - 1): start (3.26a),
     end (3.26b), Table A.1 bounds (3.28)-(3.29), the velocity and torque bounds scaled by
     ``limit_scale``. :meth:`feasible` poses the same constraints at a fixed final time (least
-    effort)."""
+    effort). Optional (this project, issue 24 item 3, the smooth variant): ``accel_limit``
+    (7 values, rad/s^2) bounds |qdd_i| of joints 1..7 at every node (9 values: also of the
+    pendulum's angles 8, 9); ``qd_scale`` (7 factors)
+    tightens the velocity bounds of joints 1..7 further, to ``limit_scale * qd_scale_i`` of
+    Table A.1. Both default to no change."""
 
     def __init__(self, pset: ParameterSet | None = None, n: int = 80, effort_weight: float = 1e-4,
-                 limit_scale: float = 1.0):
+                 limit_scale: float = 1.0, accel_limit=None, qd_scale=None):
         from .ocp_full import boundary_states
 
         self.pset = pset = pset or load_parameter_set()
@@ -444,6 +448,20 @@ class MinTimeSwingUp:
             row = nq + k      # posture (3.22) uses 75 % of joint 2's range)
             lb[row], ub[row] = lb[row] * limit_scale, ub[row] * limit_scale
         lb[3 * nq:], ub[3 * nq:] = lb[3 * nq:] * limit_scale, ub[3 * nq:] * limit_scale
+        if qd_scale is not None:
+            qd_scale = np.asarray(qd_scale, float)
+            if qd_scale.shape != (7,) or not np.all((qd_scale > 0) & (qd_scale <= 1)):
+                raise ValueError(f"MinTimeSwingUp: qd_scale must be 7 factors in (0, 1], got {qd_scale}")
+            lb[nq:nq + 7] *= qd_scale[:, None]
+            ub[nq:nq + 7] *= qd_scale[:, None]
+        if accel_limit is not None:
+            accel_limit = np.asarray(accel_limit, float)
+            if accel_limit.shape not in ((7,), (nq,)) or not np.all(accel_limit > 0):
+                raise ValueError(f"MinTimeSwingUp: accel_limit must be 7 (joints 1..7) or {nq} (with the "
+                                 f"pendulum's 8, 9) values > 0 rad/s^2, got {accel_limit}")
+            k = accel_limit.size
+            lb[2 * nq:2 * nq + k] = -accel_limit[:, None]
+            ub[2 * nq:2 * nq + k] = accel_limit[:, None]
         xs, xe = boundary_states(pset)
         lb[:2 * nq, 0] = ub[:2 * nq, 0] = xs
         lb[:2 * nq, -1] = ub[:2 * nq, -1] = xe
