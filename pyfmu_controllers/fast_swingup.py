@@ -27,12 +27,18 @@ set's hash. Regenerate it with ``cosim limit --fast-trajectory``.
 
 **The smooth variant** (``SwingUpLQRSmooth``, ``swingup_smooth_trajectory.npz``, ``cosim limit
 --fast-trajectory --smooth``): the same problem and method with joint acceleration bounds
-|qdd_i| <= a_i on joints 1..7 at every node (:func:`smooth_accel_limit`). The fast trajectory
+|qdd_i| <= a_i on joints 1..7 at every node (:func:`smooth_accel_limit`) and |qdd_8|, |qdd_9|
+<= ``SMOOTH_PENDULUM_ACCEL`` (the D-T1 filter measures the pendulum's velocities too). The fast trajectory
 drives axis 7 to its velocity bound within about 5 ms (|qdd7| up to 473 rad/s^2); behind the
 D-T1 velocity filter (6.2), whose steady velocity error on a constant acceleration a is T1 a,
 the TVLQR sees that velocity late and overshoots the Table A.1 limit (docs/physical-limit.md,
 "Under sensors"). The bound a_i = ``SMOOTH_LAG_FRACTION`` qd_max_i / T1 keeps that error
 within a stated fraction of the velocity limit, inside the 60 % reserve the 40 % scale leaves.
+Measured (docs/physical-limit.md, "The smooth fast swing-up"): it lowers axis 7's early
+overshoot but does not make the swing-up survive the sensors; the velocity limits of axes 6
+and 7 still break in every run of the robustness sweep: the lag acts in the closed loop
+(the TVLQR's feedback on the filtered velocities), not only through the trajectory's own
+acceleration.
 """
 
 from __future__ import annotations

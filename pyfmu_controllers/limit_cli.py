@@ -4,7 +4,9 @@ Writes ``cosim/score/physical_limit.json`` (``--out``): the largest recoverable 
 per direction within Table A.1 (with and without the tool-travel bound), the reduced-model
 check against its closed form, the shortest swing-up time and the shipped trajectory's.
 ``--fast-trajectory`` instead (re)computes the fast swing-up artifact
-(``pyfmu_controllers/data/swingup_fast_trajectory.npz``, see :mod:`.fast_swingup`).
+(``pyfmu_controllers/data/swingup_fast_trajectory.npz``, see :mod:`.fast_swingup`);
+with ``--smooth`` its variant with joint acceleration bounds (``swingup_smooth_trajectory.npz``,
+``--lag-fraction``, ``--pendulum-accel``).
 ``--json`` prints the result as one JSON object. Exit 1 when IPOPT fails (its status on
 stderr), 2 for usage errors.
 """
@@ -27,28 +29,32 @@ def run_limit(args) -> int:
     if args.horizon <= 0 or args.nodes < 10 or args.workers < 1:
         print("cosim limit: --horizon must be > 0 s, --nodes >= 10, --workers >= 1", file=sys.stderr)
         return 2
-    frac = getattr(args, "lag_fraction", None)
-    if (getattr(args, "smooth", False) or frac is not None) and not args.fast_trajectory:
-        print("cosim limit: --smooth and --lag-fraction need --fast-trajectory", file=sys.stderr)
+    smooth = getattr(args, "smooth", False)
+    frac, pa = getattr(args, "lag_fraction", None), getattr(args, "pendulum_accel", None)
+    if (smooth or frac is not None or pa is not None) and not args.fast_trajectory:
+        print("cosim limit: --smooth, --lag-fraction and --pendulum-accel need --fast-trajectory", file=sys.stderr)
         return 2
-    if frac is not None and not (getattr(args, "smooth", False) and 0 < frac <= 1):
-        print(f"cosim limit: --lag-fraction must be in (0, 1] and needs --smooth, got {frac}", file=sys.stderr)
+    if (frac is not None or pa is not None) and not smooth:
+        print("cosim limit: --lag-fraction and --pendulum-accel need --smooth", file=sys.stderr)
+        return 2
+    if frac is not None and not 0 < frac <= 1:
+        print(f"cosim limit: --lag-fraction must be in (0, 1], got {frac}", file=sys.stderr)
+        return 2
+    if pa is not None and not pa >= 0:
+        print(f"cosim limit: --pendulum-accel must be >= 0 rad/s^2 (0: unbounded), got {pa}", file=sys.stderr)
         return 2
     try:
         if args.fast_trajectory:
             from . import fast_swingup as fs
 
-            smooth = getattr(args, "smooth", False)
-            frac = getattr(args, "lag_fraction", None)
             out = Path(args.out) if args.out else (fs.SMOOTH_PATH if smooth else fs.FAST_PATH)
-            pa = getattr(args, "pendulum_accel", None)
             kw = {"smooth": True, "lag_fraction": fs.SMOOTH_LAG_FRACTION if frac is None else frac,
                   "pendulum_accel": fs.SMOOTH_PENDULUM_ACCEL if pa is None else (pa if pa > 0 else None)
                   } if smooth else {}
             tr = fs.write_fast_trajectory(path=out, progress=say, **kw)
             data = {"path": str(out), "t1_s": float(tr.t[-1]), "t1_min_s": tr.problem["t1_min_s"],
                     "peak_torque_nm": fs.peak_torques(tr), "limit_ratios": fs.peak_ratios(tr),
-                    "peak_qdd_rad_s2": [float(x) for x in abs(tr.qdd[:7]).max(axis=1)]}
+                    "peak_qdd_rad_s2": [float(x) for x in abs(tr.qdd).max(axis=1)]}
         else:
             out = Path(args.out) if args.out else DEFAULT_OUT
             cmd = "cosim limit" + (f" --out {args.out}" if args.out else "")
