@@ -102,3 +102,107 @@ def test_held_row_keeps_the_pendulum_up(project_fmus, tmp_path):
     m = run_scenario(f, tmp_path / "hold", quiet=True, fmu_dir=project_fmus, plots=False).metrics
     assert m["handed_over"] is False and m["diverged"] is False
     assert m["limit_violations"] == [] and m["final_pendulum_deflection_deg"] < 0.01
+
+
+# ------------------------------------------------------------------ the smooth variant
+
+
+@pytest.fixture(scope="module")
+def smooth(pset):
+    return fs.load_smooth_trajectory(pset)
+
+
+def test_smooth_accel_limit_is_the_lag_fraction_of_table_a1():
+    """a_i = fraction qd_max_i / T1, from Table A.1's velocity limits (112.5 deg/s, axis 5
+    180 deg/s) and T1 = 15 ms (5.2) written out here: the D-T1 filter's steady velocity error
+    T1 a on a ramp is then fraction x the limit (checked on the filter's exact step response)."""
+    qd_max = np.radians([112.5, 112.5, 112.5, 112.5, 180.0, 112.5, 112.5])
+    assert np.allclose(fs.smooth_accel_limit(), 0.2 * qd_max / 0.015, rtol=1e-12)
+    assert np.allclose(fs.smooth_accel_limit(fraction=0.1), 0.1 * qd_max / 0.015, rtol=1e-12)
+    assert fs.SMOOTH_LAG_FRACTION == 0.2
+    # ramp qd = a t through s / (T1 s + 1) (velocity from position): the measured velocity is
+    # a (t - T1 (1 - exp(-t / T1))); its lag behind a t tends to T1 a
+    a, T1, t = fs.smooth_accel_limit()[0], 0.015, 0.2
+    lag = a * t - a * (t - T1 * (1 - np.exp(-t / T1)))
+    assert lag == pytest.approx(0.2 * qd_max[0], rel=1e-5)
+
+
+@pytest.mark.parametrize("kw", [{"fraction": 0.0}, {"fraction": 1.5}, {"fraction": -0.1}, {"T1": 0.0}])
+def test_smooth_accel_limit_refuses_bad_arguments(kw):
+    with pytest.raises(ValueError, match="fraction must be in"):
+        fs.smooth_accel_limit(**kw)
+
+
+def test_smooth_problem_and_min_time_refuse_bad_bounds(pset):
+    from pyfmu_controllers.physical_limit import MinTimeSwingUp
+
+    with pytest.raises(ValueError, match="pendulum_accel must be > 0"):
+        fs.smooth_problem(pset, 0.2, pendulum_accel=-1.0)
+    with pytest.raises(ValueError, match="accel_limit must be 7"):
+        MinTimeSwingUp(pset, n=10, accel_limit=np.ones(5))
+    with pytest.raises(ValueError, match="accel_limit must be 7"):
+        MinTimeSwingUp(pset, n=10, accel_limit=-np.ones(7))
+    with pytest.raises(ValueError, match="qd_scale must be 7 factors"):
+        MinTimeSwingUp(pset, n=10, qd_scale=np.full(7, 1.5))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["limit", "--smooth"], "need --fast-trajectory"),
+    (["limit", "--fast-trajectory", "--lag-fraction", "0.1"], "need --smooth"),
+    (["limit", "--fast-trajectory", "--smooth", "--lag-fraction", "0"], "--lag-fraction must be in (0, 1]"),
+    (["limit", "--fast-trajectory", "--smooth", "--pendulum-accel", "-5"], "--pendulum-accel must be >= 0"),
+])
+def test_limit_cli_refuses_bad_smooth_flags(argv, message, capsys):
+    from cosim.cli import main
+
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_smooth_trajectory_respects_its_bounds(pset, smooth):
+    """The committed smooth artifact: made for the default parameter set, hanging at rest
+    (3.26a) to upright at rest (3.26b) on the 1 ms grid; its acceleration bounds are the ones
+    smooth_accel_limit gives for its lag fraction (+ the pendulum's, when set), every node of
+    the 1 ms table within them (linear interpolation of the 5 ms solution keeps them) and at
+    least one active (the bound shapes the trajectory); within 40 % of the Table A.1 velocity
+    and torque limits; t1 = t1* x 1.05 rounded up to 10 ms; dynamics residual < 0.1 N m."""
+    xs, xe = boundary_states(pset)
+    assert np.allclose(smooth.x[:, 0], xs, atol=1e-9) and np.allclose(smooth.x[:, -1], xe, atol=1e-9)
+    assert np.allclose(np.diff(smooth.t), 1e-3, atol=1e-12)
+    p = smooth.problem
+    assert p["variant"] == "smooth" and p["dt1_time_constant_s"] == 0.015
+    a = fs.smooth_accel_limit(pset, p["lag_fraction"])
+    if "pendulum_accel_rad_s2" in p:
+        a = np.r_[a, p["pendulum_accel_rad_s2"], p["pendulum_accel_rad_s2"]]
+    assert np.allclose(p["accel_limit_rad_s2"], a, rtol=1e-12)
+    peak = np.abs(smooth.qdd[:a.size]).max(axis=1)
+    assert np.all(peak <= a * (1 + 1e-5))
+    assert np.any(peak >= a * (1 - 1e-3))
+    r = fs.peak_ratios(smooth, pset)
+    assert max(r["qd"]) <= 0.4 + 1e-3 and max(r["tau"]) <= 0.4 + 1e-3 and max(r["q"]) <= 1.0
+    t1_min = p["t1_min_s"]
+    assert t1_min * 1.05 <= smooth.t[-1] <= t1_min * 1.05 + 0.01 + 1e-9
+    assert p["residual_1ms_max_nm"] < 0.1
+
+
+def test_smooth_is_gentler_than_the_fast_one(fast, smooth):
+    """Against SwingUpLQRFast's trajectory: axis 7's peak acceleration at least 10 x lower
+    (473 rad/s^2 there), t1* at most 10 % longer."""
+    assert np.abs(smooth.qdd[6]).max() * 10 <= np.abs(fast.qdd[6]).max()
+    assert smooth.problem["t1_min_s"] <= 1.1 * fast.problem["t1_min_s"]
+
+
+def test_smooth_scenario_swings_up_and_switches(project_fmus, tmp_path, smooth):
+    """cosim/scenarios/smooth-swingup.toml (ideal sensors) on the real FMUs: the switch comes
+    within 0.4 s of t1, the pendulum within 2 deg after it (swingup_success) and balanced over
+    the last second, no Table A.1 limit violated, the TVLQR's feedback torque below 1 N m."""
+    from cosim.results import run_scenario
+
+    m = run_scenario("smooth-swingup", out_dir=tmp_path / "smooth", quiet=True, fmu_dir=project_fmus,
+                     plots=False).metrics
+    t1 = float(smooth.t[-1])
+    assert m["limit_violations"] == [] and m["diverged"] is False
+    assert t1 <= m["switch_time_s"] <= t1 + 0.4
+    assert m["swingup_success"] is True and m["balanced"] is True
+    assert max(m["max_pendulum_deflection_deg"]) < 2.0
+    assert m["swingup_max_feedback_torque_nm"] < 1.0

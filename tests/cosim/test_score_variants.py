@@ -46,6 +46,7 @@ def test_shipped_variants_listed_with_their_swaps():
     c = by["sr-inverse+cost-to-go"]
     assert c.base == h.base and c.parameters == by["sr-inverse"].parameters
     assert by["fast-swingup"].files == {"swingup": "SwingUpLQRFast.fmu"}
+    assert by["smooth-swingup"].files == {"swingup": "SwingUpLQRSmooth.fmu"}
     assert all(v.description for v in by.values())
 
 
