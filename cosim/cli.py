@@ -119,9 +119,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --fast-trajectory: the smooth variant with joint acceleration bounds "
                     "(SwingUpLQRSmooth, pyfmu_controllers/data/swingup_smooth_trajectory.npz)")
     lm.add_argument("--lag-fraction", type=float, default=None,
-                    help="with --smooth: a_i = FRACTION qd_max_i / T1 (default 0.2; docs/physical-limit.md)")
+                    help="with --smooth: |qdd_i| <= FRACTION qd_max_i / T1 on joints 1-7 (Table A.1, T1 = 15 ms of "
+                    "the D-T1 filter, 5.2; default 0.2; docs/physical-limit.md, \"The smooth fast swing-up\")")
     lm.add_argument("--pendulum-accel", type=float, default=None,
-                    help="with --smooth: |qdd_8|, |qdd_9| <= this (rad/s^2; default 77, 0: unbounded)")
+                    help="with --smooth: |qdd_8|, |qdd_9| <= this (rad/s^2; default 77, the thesis "
+                    "trajectory's peak; 0: unbounded)")
     lm.add_argument("--json", action="store_true", help="also print the result as one JSON object")
     lm.add_argument("--quiet", action="store_true", help="no progress output")
 
