@@ -206,3 +206,25 @@ def test_smooth_scenario_swings_up_and_switches(project_fmus, tmp_path, smooth):
     assert m["swingup_success"] is True and m["balanced"] is True
     assert max(m["max_pendulum_deflection_deg"]) < 2.0
     assert m["swingup_max_feedback_torque_nm"] < 1.0
+
+
+@pytest.mark.parametrize("T1, breaks", [(0.015, True), (0.001, False)])
+def test_smooth_under_the_dt1_filter(project_fmus, tmp_path, T1, breaks):
+    """docs/physical-limit.md, "The smooth fast swing-up": with the thesis's sensors (14-bit q8,
+    q9, D-T1 filter T1 = 15 ms, 5.2) on the nominal plant the smooth swing-up still breaks the
+    Table A.1 velocity limits of axes 7 (1.13 x, from 0.071 s) and 6 (1.75 x, in the held phase);
+    the same run with T1 = 1 ms breaks none: the filter's lag in the closed loop, not the
+    trajectory's acceleration, is what fails it."""
+    from cosim.results import run_scenario
+
+    f = tmp_path / "s.toml"
+    f.write_text('extends = "thesis-swingup-sensors"\nname = "smooth-sensors"\nstop_time = 3.0\n'
+                 f'[fmus.swingup]\nfile = "SwingUpLQRSmooth.fmu"\n[fmus.sensors]\nparameters = {{ T1 = {T1} }}\n')
+    m = run_scenario(f, tmp_path / "out", quiet=True, fmu_dir=project_fmus, plots=False).metrics
+    assert m["diverged"] is False and m["balanced"] is True
+    v = {(x["axis"], x["kind"]): x["ratio"] for x in m["limit_violations"]}
+    if breaks:
+        assert set(v) == {(6, "velocity"), (7, "velocity")}
+        assert v[(7, "velocity")] == pytest.approx(1.13, abs=0.02) and v[(6, "velocity")] == pytest.approx(1.75, abs=0.02)
+    else:
+        assert v == {} and max(m["swingup_max_joint_error_deg"]) < 1.0
