@@ -38,12 +38,14 @@ DEFINITION_MODULES: dict[str, tuple[str, ...]] = {
     "SwingUpLQRExperiment": _TVLQR,
     "SwingUpLQRFast": _TVLQR + ("pyfmu_controllers.fast_swingup",),
     "SwingUpLQRSmooth": _TVLQR + ("pyfmu_controllers.fast_swingup",),
+    "SwingUpLQRSmoothLag": _TVLQR + ("pyfmu_controllers.fast_swingup", "pyfmu_controllers.sensors"),
 }
 FMU_NAMES = tuple(DEFINITION_MODULES)
 TVLQR_NAMES = ("SwingUpLQR", "SwingUpLQRExperiment")
 # TVLQRs around other committed trajectories: FMU name -> artifact (relative to ROOT)
 TRAJECTORY_VARIANTS = {"SwingUpLQRFast": "pyfmu_controllers/data/swingup_fast_trajectory.npz",
-                       "SwingUpLQRSmooth": "pyfmu_controllers/data/swingup_smooth_trajectory.npz"}
+                       "SwingUpLQRSmooth": "pyfmu_controllers/data/swingup_smooth_trajectory.npz",
+                       "SwingUpLQRSmoothLag": "pyfmu_controllers/data/swingup_smooth_trajectory.npz"}
 _CONTROLLER_CATALOG = "fmu_catalog.controllers"  # builds every controller definition
 
 

@@ -43,16 +43,47 @@ def _measured_starts(pset: ParameterSet, pendulum=None, prefix: str = "q_meas") 
     return {f"{prefix}[{i + 1}]": float(v) for i, v in enumerate(q)}
 
 
+LAG_HOLD_TIME_CONSTANTS = 20  # rows appended after t1 by the lag-matched reference: 20 T1 (e^-20 = 2e-9)
+
+
+def lag_matched_table(table, T1: float = W.DT1_TIME_CONSTANT, Ts: float = W.TS,
+                      exact_zoh: bool = False):
+    """The TVLQR table with its velocity reference qd_d (columns 9..17) replaced by the Sensors
+    FMU's D-T1 filter (6.2)-(6.3) of its q_d (:func:`pyfmu_controllers.sensors.dt1_filter`,
+    started at rest), so that along the nominal trajectory the measured (filtered) velocity
+    equals the reference and the feedback K (x_meas - x_d) is zero despite the filter's lag.
+    The gains are left as designed on the true trajectory. ``ceil(20 T1 / Ts)`` rows are
+    appended after the last one (q_d, tau_d, K held; qd_d the filter's decay to rest), so that
+    the held last row (4.3) does not hold a nonzero filtered velocity."""
+    import math
+
+    import numpy as np
+
+    from pyfmu_controllers.sensors import dt1_filter
+
+    table = np.asarray(table, float)
+    M = int(math.ceil(LAG_HOLD_TIME_CONSTANTS * T1 / Ts - 1e-9))
+    out = np.vstack([table, np.repeat(table[-1:], M, axis=0)])
+    out[:, 9:18] = dt1_filter(table[:, :9], Ts=Ts, T1=T1, exact_zoh=exact_zoh, extra_samples=M)
+    return out
+
+
 def swingup_definition(pset: ParameterSet, trajectory, weights=W.TVLQR_SIMULATION,
-                       name: str = "SwingUpLQR") -> Component:
+                       name: str = "SwingUpLQR", lag_matched: bool = False,
+                       T1: float = W.DT1_TIME_CONSTANT) -> Component:
     """TVLQR along the trajectory; also outputs the desired q_d, qd_d, tau_d of the current row
-    so that the master can record tracking errors without knowing the trajectory."""
+    so that the master can record tracking errors without knowing the trajectory.
+    ``lag_matched``: the table's qd_d is the D-T1-filtered q_d (time constant ``T1``, the
+    Sensors FMU's default discretization; :func:`lag_matched_table`), the gains designed on the
+    true trajectory; off (default): the true qd_d (the thesis's 4.8)."""
     x_d = trajectory.x.T  # [N, 18]
     u_d = trajectory.tau.T  # [N, 7]
     design = design_tvlqr(trajectory.t, x_d, u_d, weights=weights, pset=pset)
     law = tvlqr_law(pset, t1=float(trajectory.t[-1]))
     assert law.w.numel() == N_TABLE
     table = design.table()
+    if lag_matched:
+        table = lag_matched_table(table, T1=T1)
     if table.ndim != 2 or table.shape[1] != law.w.numel():
         raise ValueError(f"{name}: the TVLQR table has shape {table.shape}, needs {law.w.numel()} columns")
     source = getattr(weights, "source", "")
@@ -69,7 +100,8 @@ def controller_definitions(pset: ParameterSet | None = None, trajectory=None,
     """Every controller FMU definition; TVLQRs only when a trajectory is given; ``variants``:
     TVLQRs around their own committed trajectories (``SwingUpLQRFast``: the free-final-time
     swing-up of :mod:`pyfmu_controllers.fast_swingup`, weights (5.1); ``SwingUpLQRSmooth``: the
-    same with joint acceleration bounds, weights (5.1))."""
+    same with joint acceleration bounds, weights (5.1); ``SwingUpLQRSmoothLag``: that one with
+    the lag-matched velocity reference of :func:`lag_matched_table`)."""
     pset = pset or load_parameter_set()
     upright = _measured_starts(pset, pendulum=(0.0, 0.0))
     defs = {
@@ -96,4 +128,10 @@ def controller_definitions(pset: ParameterSet | None = None, trajectory=None,
 
         defs["SwingUpLQRSmooth"] = swingup_definition(pset, held_at_rest(load_smooth_trajectory(pset), pset),
                                                       W.TVLQR_SIMULATION, "SwingUpLQRSmooth")
+    if "SwingUpLQRSmoothLag" in variants:
+        from pyfmu_controllers.fast_swingup import held_at_rest, load_smooth_trajectory
+
+        defs["SwingUpLQRSmoothLag"] = swingup_definition(
+            pset, held_at_rest(load_smooth_trajectory(pset), pset), W.TVLQR_SIMULATION, "SwingUpLQRSmoothLag",
+            lag_matched=True)
     return defs

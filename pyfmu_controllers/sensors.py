@@ -95,3 +95,30 @@ def reference_step(xd, u, prm: dict, Ts: float = W.TS):
     x = xf if init > 0.5 else -c * qm
     qdm = x + c * qm if prm["velocity_filter"] > 0.5 else qd
     return np.r_[qm, qdm], np.r_[1.0, e * x - c * (1 - e) * qm]
+
+
+def dt1_filter(q, Ts: float = W.TS, T1: float = W.DT1_TIME_CONSTANT, exact_zoh: bool = False,
+               extra_samples: int = 0) -> np.ndarray:
+    """The D-T1 velocity filter (6.2)-(6.3) of the Sensors FMU, offline, on the sampled angles
+    ``q`` [N, n] (row k at t_k = k Ts, quantization and offsets off): returns qd_meas [N, n],
+    started at rest as the FMU is (x_0 = -c q_0, (6.3): qd_0 = 0). The same operations as
+    :func:`reference_step` (``e = exp(-Ts/T1)``, ``c = (1 - e)/Ts`` or ``1/T1`` with
+    ``exact_zoh``). ``extra_samples`` > 0 appends that many rows with q held at its last row
+    (the filter's decay after the trajectory's end)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    if q.ndim != 2 or q.shape[0] < 1:
+        raise ValueError(f"dt1_filter: q must be [N, n] with N >= 1, got shape {q.shape}")
+    if not (T1 > 0 and np.isfinite(T1)):
+        raise ValueError(f"dt1_filter: T1 must be positive and finite (value = {T1})")
+    if int(extra_samples) != extra_samples or extra_samples < 0:
+        raise ValueError(f"dt1_filter: extra_samples must be a non-negative integer (value = {extra_samples})")
+    if extra_samples:
+        q = np.vstack([q, np.repeat(q[-1:], int(extra_samples), axis=0)])
+    e = np.exp(-Ts / T1)
+    c = 1 / T1 if exact_zoh else (1 - e) / Ts
+    out = np.empty_like(q)
+    x = -c * q[0]  # (6.3)
+    for k in range(q.shape[0]):
+        out[k] = x + c * q[k]  # (6.2a)
+        x = e * x - c * (1 - e) * q[k]  # (6.2b)
+    return out
