@@ -44,6 +44,11 @@ def _measured_starts(pset: ParameterSet, pendulum=None, prefix: str = "q_meas") 
 
 
 LAG_HOLD_TIME_CONSTANTS = 20  # rows appended after t1 by the lag-matched reference: 20 T1 (e^-20 = 2e-9)
+# the lag-matched TVLQR's `finished` (its t1 parameter's default) 5 T1 after the trajectory's end
+# (assumed: the filtered velocities have settled to e^-5 = 0.7 % of their lag at t1, so the
+# cascade (4.2) takes over from measured velocities that are the true ones; at t1 itself the
+# hand-over transient was 3.1 deg in the nominal run with sensors, docs/physical-limit.md)
+LAG_FINISH_TIME_CONSTANTS = 5
 
 
 def lag_matched_table(table, T1: float = W.DT1_TIME_CONSTANT, Ts: float = W.TS,
@@ -75,11 +80,16 @@ def swingup_definition(pset: ParameterSet, trajectory, weights=W.TVLQR_SIMULATIO
     so that the master can record tracking errors without knowing the trajectory.
     ``lag_matched``: the table's qd_d is the D-T1-filtered q_d (time constant ``T1``, the
     Sensors FMU's default discretization; :func:`lag_matched_table`), the gains designed on the
-    true trajectory; off (default): the true qd_d (the thesis's 4.8)."""
+    true trajectory, and the t1 parameter's default (``finished``, the supervisor's signal of
+    4.3) 5 T1 after the trajectory's end; off (default): the true qd_d (the thesis's 4.8) and
+    t1 = the trajectory's end."""
     x_d = trajectory.x.T  # [N, 18]
     u_d = trajectory.tau.T  # [N, 7]
     design = design_tvlqr(trajectory.t, x_d, u_d, weights=weights, pset=pset)
-    law = tvlqr_law(pset, t1=float(trajectory.t[-1]))
+    t_end = float(trajectory.t[-1])
+    if lag_matched:  # `finished` once the filter has settled (LAG_FINISH_TIME_CONSTANTS)
+        t_end = round(t_end + round(LAG_FINISH_TIME_CONSTANTS * T1 / W.TS) * W.TS, 9)
+    law = tvlqr_law(pset, t1=t_end)
     assert law.w.numel() == N_TABLE
     table = design.table()
     if lag_matched:

@@ -158,15 +158,40 @@ def test_lag_matched_smooth_swingup_under_the_sensors(project_fmus, tmp_path):
     """thesis-swingup-sensors (14-bit q8, q9, D-T1 with T1 = 15 ms) for 3 s with
     SwingUpLQRSmoothLag: no Table A.1 limit broken (SwingUpLQRSmooth: axes 6, 7 at 1.75 x,
     1.13 x, test_fast_swingup.py), every joint error below 0.5 deg (measured 0.34, axis 6),
-    feedback torque below 1 N m (0.48), the switch (4.30) at t1 = 0.52 s."""
+    feedback torque below 1 N m (0.48); `finished` 5 T1 = 75 ms after t1 = 0.52 s, so the
+    switch (4.30) comes at 0.595 s and the pendulum stays within 0.2 deg after it (0.13 deg;
+    with the t1 parameter at 0.52 s the switch at 0.52 s, the filter not settled, costs a
+    3.1 deg transient: the thesis's 2 deg tolerance broken)."""
     from cosim.results import run_scenario
 
-    f = tmp_path / "s.toml"
-    f.write_text('extends = "thesis-swingup-sensors"\nname = "smooth-lag-sensors"\nstop_time = 3.0\n'
-                 '[fmus.swingup]\nfile = "SwingUpLQRSmoothLag.fmu"\n')
-    m = run_scenario(f, tmp_path / "out", quiet=True, fmu_dir=project_fmus, plots=False).metrics
+    def run(extra: str):
+        f = tmp_path / f"s{len(extra)}.toml"
+        f.write_text('extends = "thesis-swingup-sensors"\nname = "smooth-lag-sensors"\nstop_time = 3.0\n'
+                     '[fmus.swingup]\nfile = "SwingUpLQRSmoothLag.fmu"\n' + extra)
+        return run_scenario(f, tmp_path / f.stem, quiet=True, fmu_dir=project_fmus, plots=False).metrics
+
+    m = run("")
     assert m["diverged"] is False and m["balanced"] is True
     assert m["limit_violations"] == []
     assert max(m["swingup_max_joint_error_deg"]) < 0.5
     assert m["swingup_max_feedback_torque_nm"] < 1.0
-    assert m["switch_time_s"] == pytest.approx(0.52, abs=0.005)
+    assert m["switch_time_s"] == pytest.approx(0.52 + 5 * W.DT1_TIME_CONSTANT, abs=1e-6)
+    assert max(m["max_pendulum_deflection_deg"]) < 0.2 and m["swingup_success"] is True
+    early = run("parameters = { t1 = 0.52 }\n")
+    assert early["switch_time_s"] == pytest.approx(0.52, abs=1e-6)
+    assert max(early["max_pendulum_deflection_deg"]) == pytest.approx(3.07, abs=0.05)
+    assert early["swingup_success"] is False and early["limit_violations"] == []
+
+
+def test_lag_matched_finish_time(pset):
+    """The lag-matched definition's t1 default is the trajectory's end + 5 T1 = 0.595 s (75
+    samples); the option off keeps the trajectory's end (0.52 s)."""
+    tr = held_at_rest(load_smooth_trajectory(pset), pset)
+    on = swingup_definition(pset, tr, W.TVLQR_SIMULATION, "a", lag_matched=True)
+    off = swingup_definition(pset, tr, W.TVLQR_SIMULATION, "b")
+
+    def t1(d):
+        return next(float(v.start) for v in d.parameters if v.name == "t1")
+
+    assert t1(off) == float(tr.t[-1]) == 0.52
+    assert t1(on) == pytest.approx(0.52 + 0.075, abs=1e-12)
