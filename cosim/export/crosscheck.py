@@ -27,7 +27,7 @@ The experiments (stated in each ReadMe and in ``experiments.xml``):
   against which an importer's own Model Exchange solver is checked;
 - **controllers**: the default scenario (``thesis-stabilization``) for 1 s with that FMU in
   its slot at its *default* parameters (the importer sees only those); the FMUs of this
-  project's variants (``OWN_SCENARIO``: the fast swing-up, the cost-to-go supervisor, the
+  project's variants (``OWN_SCENARIO``: the fast and smooth swing-ups, the cost-to-go supervisor, the
   null-space cascade, the two impairments of protocol 2) in the shipped scenario that plugs
   them in; the inputs the master
   fed it at every 1 ms step are ``_in.csv``, its outputs ``_ref.csv``. Disturbance (no inputs)
@@ -45,7 +45,7 @@ Why here and not in ``cosim build``: a controller's reference needs the whole lo
 FMU of the scenario) and a run, so it cannot be made per FMU from its own inputs, and it
 would make every rebuild of one FMU re-run the others; the build stays as fast as before
 (about 2 s when nothing changed) and the FMUs in ``build/fmus`` are unchanged (no GUID or
-hash moves). The export makes all references in one pass (about 15 s for the 19 separate
+hash moves). The export makes all references in one pass (about 15 s for the 21 separate
 FMUs on this 2-core machine, plus compiling the fused FMU) and is the command that
 reproduces them. ``--fmi 3`` adds the FMI 3.0 builds with the same references under
 ``fmus/3.0/{cs,me}/x86_64-linux/`` (a mirror of the 2.0 layout; the rules have none).
@@ -78,7 +78,8 @@ MAX_REF_COLUMNS = 10         # the rules: "at most 10 of the important variables
 CONTROLLER_SLOTS = {
     "Sensors": "sensors", "SwingUpLQR": "swingup", "SwingUpLQRExperiment": "swingup",
     "CascadeStabilizer": "cascade", "Supervisor": "supervisor", "Disturbance": "disturbance",
-    "SwingUpLQRFast": "swingup", "SupervisorCostToGo": "supervisor",
+    "SwingUpLQRFast": "swingup", "SwingUpLQRSmooth": "swingup", "SwingUpLQRSmoothLag": "swingup",
+    "SupervisorCostToGo": "supervisor",
     "CascadeStabilizerNullspace": "cascade",
     "MeasurementImpairment": "impair_meas", "TorqueImpairment": "impair_tau",
 }
@@ -87,6 +88,8 @@ CONTROLLER_SLOTS = {
 # scenario given to the export (default thesis-stabilization)
 OWN_SCENARIO = {
     "SwingUpLQRFast": "fast-swingup",                  # docs/physical-limit.md
+    "SwingUpLQRSmooth": "smooth-swingup",              # docs/physical-limit.md
+    "SwingUpLQRSmoothLag": "smooth-lag-swingup-sensors",  # docs/physical-limit.md (the sensors on)
     "SupervisorCostToGo": "handover-swingup-sensors",  # docs/handover.md (needs qd_meas)
     "CascadeStabilizerNullspace": "nullspace-posture",  # docs/nullspace.md
     "MeasurementImpairment": "score-impaired",          # docs/score.md, protocol 2

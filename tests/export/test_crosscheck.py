@@ -37,6 +37,20 @@ def xc(tmp_path_factory, fused_loop) -> Path:
     return out
 
 
+def test_every_catalog_fmu_gets_a_cross_check_folder():
+    """A new FMU of the catalog must be given its slot (and its scenario) here, or the export
+    would silently leave it without a reference result."""
+    from fmu_catalog import FMU_NAMES
+
+    from cosim.export.crosscheck import OWN_SCENARIO
+    from cosim.scenario import load_scenario
+
+    assert set(FMU_NAMES) == set(PLANTS) | set(CONTROLLER_SLOTS)
+    for model, scenario in OWN_SCENARIO.items():  # the scenario plugs that FMU into that slot
+        fmus = load_scenario(scenario).fmus
+        assert Path(fmus[CONTROLLER_SLOTS[model]].file).name == f"{model}.fmu", (model, scenario)
+
+
 def _model_dirs(xc: Path) -> dict[tuple[str, str], Path]:
     base = xc / "fmus" / "2.0"
     return {(kind, d.name): d for kind in ("cs", "me") if (base / kind).is_dir()
