@@ -18,7 +18,9 @@ one passed too) and what the first failed level broke::
     python -m benchmarks.push_lqr_scan --table results/push-scan/coarse.jsonl   # markdown
     nice python -m benchmarks.push_lqr_scan --print-gains 1,150,150,10,50,1   # push-tuned's gains
 
-A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r``.
+A candidate on the command line is ``q_angle,q_rate,q_position,q_velocity,q_integral,r`` (the same
+weights for both subsystems) or ``Q8_WEIGHTS/Q9_WEIGHTS``, six numbers each, for separate weights
+of the (q8, rdd_y) and (q9, rdd_x) subsystems (4.12)/(4.14): ``--candidate 1,150,150,10,50,1/1,300,150,10,50,1``.
 """
 
 from __future__ import annotations
@@ -72,11 +74,39 @@ def grid(name: str) -> list[tuple]:
     raise SystemExit(f"unknown grid {name!r} (probe, rate, refine, refine2, coarse, position)")
 
 
+def parse_candidate(text: str) -> tuple:
+    """``a,b,c,d,e,r`` (6 numbers, both subsystems) or ``q8 weights/q9 weights`` (12 numbers)."""
+    parts = text.split("/")
+    try:
+        vals = [tuple(float(x) for x in part.split(",")) for part in parts]
+    except ValueError:
+        raise SystemExit(f"candidate {text!r}: expected numbers q_angle,q_rate,q_position,q_velocity,"
+                         "q_integral,r (or two such groups q8/q9 separated by '/')") from None
+    if len(parts) > 2 or any(len(v) != 6 for v in vals):
+        raise SystemExit(f"candidate {text!r}: expected 6 numbers q_angle,q_rate,q_position,q_velocity,"
+                         "q_integral,r, or two groups of 6 (q8/q9) separated by '/'")
+    return vals[0] if len(vals) == 1 else vals[0] + vals[1]
+
+
+def candidate_weights(c: tuple) -> dict:
+    """The LQR weights of (4.16) of a candidate: 6 numbers for both subsystems, 12 for q8 then q9."""
+    from pyfmu_controllers import cascade_design as cd
+
+    if len(c) == 6:
+        return cd.diagonal_weights(*c, source="scan")
+    if len(c) != 12:
+        raise ValueError(f"candidate {c!r}: expected 6 or 12 weights")
+    w = {"q8": cd.diagonal_weights(*c[:6], source="scan")["q8"],
+         "q9": cd.diagonal_weights(*c[6:], source="scan")["q9"]}
+    cd.check_weights(w)
+    return w
+
+
 def design(c: tuple):
     from pyfmu_controllers import cascade_design as cd
     from pyfmu_controllers import weights as W
 
-    w = cd.diagonal_weights(*c, source="scan")
+    w = candidate_weights(c)
     g = cd.outer_gains(w)
     ev = cd.closed_loop_eigenvalues(g)
     fastest = max(float(np.max(np.abs(np.log(e.astype(complex))))) / W.TS for e in ev.values())
@@ -98,10 +128,13 @@ def _toml(v) -> str:
     return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
 
 
-def gains_toml(c: tuple, base: str = "sr-inverse") -> str:
-    """``parameters = { ... }`` of a score variant: the base's parameters and the candidate's
-    k_q8, k_q9 of (4.16) in full precision (repr of the float64 of :func:`design`)."""
+def gains_toml(c: tuple, base: str = "sr-inverse", q4: float | None = None) -> str:
+    """``parameters = { ... }`` of a score variant: the base's parameters (q_r0[4] replaced by
+    ``q4`` if given) and the candidate's k_q8, k_q9 of (4.16) in full precision (repr of the
+    float64 of :func:`design`)."""
     p = parameters(design(c)[0], base, None)
+    if q4 is not None:
+        p["cascade.q_r0[4]"] = q4
     return "parameters = { " + ", ".join(f'"{k}" = {_toml(v)}' for k, v in p.items()) + " }"
 
 
@@ -109,13 +142,22 @@ def table(recs: list[dict]) -> str:
     """Markdown: one row per scan record (weights, fastest outer pole, largest push passed per
     axis, the first failed level's cause per axis), in the order given."""
     axes = [ax for ax in PUSH_AXES if any(ax in r["axes"] for r in recs)]
+    extra = [("inner", "inner pole [rad/s]"), ("q_r0[4]", "q_r0[4] [rad]")]
+    extra = [(k, h) for k, h in extra if any(r.get(k) is not None for r in recs)]
     head = ["q_angle", "q_rate", "q_position", "q_velocity", "q_integral", "R", "fastest pole [rad/s]"]
+    head += [h for _, h in extra]
     out = ["| " + " | ".join(head + [f"{ax} [N s]" for ax in axes] + ["first failure"]) + " |",
            "|" + "---|" * (len(head) + len(axes) + 1)]
     for r in recs:
         c = r["candidate"]
-        cells = ["base" if c is None else f"{x:g}" for x in (c or [None] * 6)]
+        if c is None:
+            cells = ["base"] * 6
+        elif len(c) == 12:  # q8/q9 where they differ
+            cells = [f"{a:g}" if a == b else f"{a:g}/{b:g}" for a, b in zip(c[:6], c[6:])]
+        else:
+            cells = [f"{x:g}" for x in c]
         cells.append("" if r.get("fastest_pole_rad_s") is None else f"{r['fastest_pole_rad_s']:.1f}")
+        cells += ["" if r.get(k) is None else f"{r[k]:g}" for k, _ in extra]
         why = []
         for ax in axes:
             x = r["axes"].get(ax)
@@ -171,12 +213,14 @@ def main(argv=None) -> int:
         print(table([json.loads(x) for f in a.table for x in Path(f).read_text().splitlines() if x.strip()]))
         return 0
     if a.print_gains:
-        print(gains_toml(tuple(float(x) for x in a.print_gains.split(",")), a.base))
+        if a.q4 and len(a.q4) > 1:
+            ap.error("--print-gains takes at most one --q4")
+        print(gains_toml(parse_candidate(a.print_gains), a.base, a.q4[0] if a.q4 else None))
         return 0
     if not a.out:
         ap.error("--out is required (unless --print-gains)")
 
-    cands = [tuple(float(x) for x in s.split(",")) for s in a.candidate]
+    cands = [parse_candidate(s) for s in a.candidate]
     if a.grid:
         cands += grid(a.grid)
     inners = a.inner or [None]
@@ -193,7 +237,8 @@ def main(argv=None) -> int:
         meta[name] = {"candidate": None, "inner": None, "base": a.base}
     for c, inner, q4 in itertools.product(cands, inners, a.q4 or [None]):
         g, fastest, slowest = design(c)
-        name = f"Q={list(c[:5])},R={c[5]:g},inner={inner},q4={q4}"
+        name = (f"Q={list(c[:5])},R={c[5]:g}" if len(c) == 6 else
+                f"Q8={list(c[:5])},R8={c[5]:g},Q9={list(c[6:11])},R9={c[11]:g}") + f",inner={inner},q4={q4}"
         params = parameters(g, a.base, inner)
         if q4 is not None:
             params["cascade.q_r0[4]"] = q4
