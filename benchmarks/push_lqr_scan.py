@@ -142,11 +142,13 @@ def table(recs: list[dict]) -> str:
     """Markdown: one row per scan record (weights, fastest outer pole, largest push passed per
     axis, the first failed level's cause per axis), in the order given."""
     axes = [ax for ax in PUSH_AXES if any(ax in r["axes"] for r in recs)]
+    axes += sorted({ax for r in recs for ax in r["axes"]} - set(PUSH_AXES))  # e.g. elastic_joints
     extra = [("inner", "inner pole [rad/s]"), ("q_r0[4]", "q_r0[4] [rad]")]
     extra = [(k, h) for k, h in extra if any(r.get(k) is not None for r in recs)]
     head = ["q_angle", "q_rate", "q_position", "q_velocity", "q_integral", "R", "fastest pole [rad/s]"]
     head += [h for _, h in extra]
-    out = ["| " + " | ".join(head + [f"{ax} [N s]" for ax in axes] + ["first failure"]) + " |",
+    out = ["| " + " | ".join(head + [f"{ax} [N s]" if ax in PUSH_AXES else ax for ax in axes]
+                              + ["first failure"]) + " |",
            "|" + "---|" * (len(head) + len(axes) + 1)]
     for r in recs:
         c = r["candidate"]
@@ -165,7 +167,7 @@ def table(recs: list[dict]) -> str:
             if x is not None:
                 bad = [(lv, w) for lv, ok, w in zip(x["levels"], x["success"], x["why"]) if not ok]
                 if bad:
-                    why.append(f"{ax[5:]} {bad[0][0]:g}: {bad[0][1]}")
+                    why.append(f"{ax[5:] if ax in PUSH_AXES else ax} {bad[0][0]:g}: {bad[0][1]}")
         out.append("| " + " | ".join(cells + ["; ".join(why)]) + " |")
     return "\n".join(out)
 
