@@ -90,6 +90,12 @@ def main() -> None:
     ap.add_argument("--callgrind", action="store_true",
                     help="also count the C driver's instructions per step under valgrind")
     a = ap.parse_args()
+    if a.repeat < 1:
+        ap.error(f"--repeat must be >= 1, got {a.repeat}")
+    if a.callgrind and not shutil.which("valgrind"):
+        ap.error("--callgrind needs valgrind on PATH (Debian: apt-get install valgrind)")
+    if not shutil.which("gcc"):
+        ap.error("the C driver (benchmarks/fused_steps.c) needs gcc on PATH")
 
     import numpy as np
     from fmpy import read_model_description, simulate_fmu
