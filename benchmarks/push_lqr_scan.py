@@ -217,7 +217,10 @@ def main(argv=None) -> int:
     if a.print_gains:
         if a.q4 and len(a.q4) > 1:
             ap.error("--print-gains takes at most one --q4")
-        print(gains_toml(parse_candidate(a.print_gains), a.base, a.q4[0] if a.q4 else None))
+        try:
+            print(gains_toml(parse_candidate(a.print_gains), a.base, a.q4[0] if a.q4 else None))
+        except ValueError as e:  # weights that are no LQR problem (cascade_design.check_weights)
+            ap.error(f"--print-gains {a.print_gains}: {e}")
         return 0
     if not a.out:
         ap.error("--out is required (unless --print-gains)")
@@ -225,6 +228,11 @@ def main(argv=None) -> int:
     cands = [parse_candidate(s) for s in a.candidate]
     if a.grid:
         cands += grid(a.grid)
+    for c in cands:  # refuse weights that are no LQR problem before any run
+        try:
+            design(c)
+        except ValueError as e:
+            ap.error(f"candidate {','.join(f'{x:g}' for x in c)}: {e}")
     inners = a.inner or [None]
     axes = a.axes.split(",")
     levels = {ax: PUSH_LEVELS for ax in axes if ax in PUSH_AXES}
