@@ -212,8 +212,18 @@ def main(argv=None) -> int:
                     help="only print the markdown table of earlier scans' JSON lines, and exit")
     a = ap.parse_args(argv)
     if a.table:
-        print(table([json.loads(x) for f in a.table for x in Path(f).read_text().splitlines() if x.strip()]))
+        try:
+            print(table([json.loads(x) for f in a.table for x in Path(f).read_text().splitlines() if x.strip()]))
+        except (OSError, ValueError) as e:
+            ap.error(f"--table: {e}")
         return 0
+    q4_max = float(np.deg2rad(120.0))  # Table A.1: |q4| <= 120 deg
+    if a.workers < 1:
+        ap.error(f"--workers must be >= 1, got {a.workers}")
+    if any(not p > 0 for p in a.inner or []):
+        ap.error(f"--inner: poles must be > 0 rad/s, got {a.inner}")
+    if any(not abs(q) < q4_max for q in a.q4 or []):
+        ap.error(f"--q4: q_r0[4] must be within Table A.1's |q4| < {q4_max:.4f} rad, got {a.q4}")
     if a.print_gains:
         if a.q4 and len(a.q4) > 1:
             ap.error("--print-gains takes at most one --q4")
@@ -237,8 +247,13 @@ def main(argv=None) -> int:
     axes = a.axes.split(",")
     levels = {ax: PUSH_LEVELS for ax in axes if ax in PUSH_AXES}
     for item in a.levels:
-        ax, vals = item.split("=", 1)
-        levels[ax] = [float(v) for v in vals.split(",")]
+        try:
+            ax, vals = item.split("=", 1)
+            levels[ax] = [float(v) for v in vals.split(",")]
+        except ValueError:
+            ap.error(f"--levels {item!r}: expected AXIS=V1,V2,... with numbers")
+        if ax in PUSH_AXES and any(not v >= 0 for v in levels[ax]):
+            ap.error(f"--levels {item!r}: push impulses must be >= 0 N s")
 
     variants, meta = [], {}
     if a.include_base:
@@ -262,6 +277,16 @@ def main(argv=None) -> int:
 
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="push-scan-"))
+    from cosim.score.protocol import ScoreError
+
+    try:
+        _run(a, variants, meta, axes, levels, tmp, score, pq, Client, LocalCluster)
+    except ScoreError as e:  # a bad axis, protocol or level, named by cosim score
+        ap.error(str(e))
+    return 0
+
+
+def _run(a, variants, meta, axes, levels, tmp, score, pq, Client, LocalCluster) -> None:
     with LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True) as cluster, \
             Client(cluster) as client, open(a.out, "a") as f:
         for n, v in enumerate(variants):
@@ -285,7 +310,6 @@ def main(argv=None) -> int:
             f.flush()
             print(rec["name"], meta[v.name].get("fastest_pole_rad_s"),
                   {k: x["largest_level_passed"] for k, x in rec["axes"].items()}, flush=True)
-    return 0
 
 
 if __name__ == "__main__":

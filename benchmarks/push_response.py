@@ -122,13 +122,29 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=20.0)
     ap.add_argument("--tol-mm", type=float, default=5.0)
     a = ap.parse_args(argv)
+    if not a.impulse > 0:
+        ap.error(f"--impulse must be > 0 N s, got {a.impulse}")
+    if not a.stop_time > T_PUSH + DURATION:
+        ap.error(f"--stop-time must be > {T_PUSH + DURATION} s (the push ends there), got {a.stop_time}")
+    if not a.tol_mm > 0:
+        ap.error(f"--tol-mm must be > 0, got {a.tol_mm}")
+    if a.inner is not None and not a.inner > 0:
+        ap.error(f"--inner must be > 0 rad/s, got {a.inner}")
+    shipped = {x.name: x for x in shipped_variants()}
+    if not a.candidate and a.variant not in shipped:
+        ap.error(f"--variant {a.variant!r}: not a shipped score variant; expected one of {', '.join(shipped)}")
     if a.candidate:
         from .push_lqr_scan import design, parameters
 
-        c = tuple(float(x) for x in a.candidate.split(","))
-        params, name = parameters(design(c)[0], a.base, a.inner), f"{a.base} + {a.candidate}"
+        from .push_lqr_scan import parse_candidate
+
+        try:
+            params = parameters(design(parse_candidate(a.candidate))[0], a.base, a.inner)
+        except (ValueError, KeyError) as e:
+            ap.error(f"--candidate {a.candidate} --base {a.base}: {e}")
+        name = f"{a.base} + {a.candidate}"
     else:
-        params, name = {x.name: x for x in shipped_variants()}[a.variant].parameters, a.variant
+        params, name = shipped[a.variant].parameters, a.variant
     cascade = {k.split(".", 1)[1]: x for k, x in params.items() if k.startswith("cascade.")}
     out = {"variant": name, **response(cascade, a.direction, a.impulse, a.stop_time, a.tol_mm)}
     print(json.dumps(out))

@@ -171,9 +171,12 @@ def test_smooth_trajectory_respects_its_bounds(pset, smooth):
     assert np.allclose(np.diff(smooth.t), 1e-3, atol=1e-12)
     p = smooth.problem
     assert p["variant"] == "smooth" and p["dt1_time_constant_s"] == 0.015
+    # the shipped artifact was made with the code's defaults (an artifact without the
+    # pendulum bound, or with another lag fraction, is stale: regenerate it)
+    assert p["lag_fraction"] == fs.SMOOTH_LAG_FRACTION
+    assert p["pendulum_accel_rad_s2"] == fs.SMOOTH_PENDULUM_ACCEL
     a = fs.smooth_accel_limit(pset, p["lag_fraction"])
-    if "pendulum_accel_rad_s2" in p:
-        a = np.r_[a, p["pendulum_accel_rad_s2"], p["pendulum_accel_rad_s2"]]
+    a = np.r_[a, p["pendulum_accel_rad_s2"], p["pendulum_accel_rad_s2"]]
     assert np.allclose(p["accel_limit_rad_s2"], a, rtol=1e-12)
     peak = np.abs(smooth.qdd[:a.size]).max(axis=1)
     assert np.all(peak <= a * (1 + 1e-5))
@@ -183,6 +186,16 @@ def test_smooth_trajectory_respects_its_bounds(pset, smooth):
     t1_min = p["t1_min_s"]
     assert t1_min * 1.05 <= smooth.t[-1] <= t1_min * 1.05 + 0.01 + 1e-9
     assert p["residual_1ms_max_nm"] < 0.1
+
+
+def test_smooth_pendulum_bound_is_the_thesis_trajectorys_own_peak():
+    """SMOOTH_PENDULUM_ACCEL's stated source: the shipped thesis trajectory's peak |qdd_8|
+    (76.8 rad/s^2), rounded up to a whole rad/s^2."""
+    from pyfmu_controllers.trajectory import load_trajectory
+
+    peak8 = float(np.abs(load_trajectory().qdd[7]).max())
+    assert round(peak8, 1) == 76.8
+    assert fs.SMOOTH_PENDULUM_ACCEL == np.ceil(peak8)
 
 
 def test_smooth_is_gentler_than_the_fast_one(fast, smooth):

@@ -49,6 +49,9 @@ def test_every_catalog_fmu_gets_a_cross_check_folder():
     for model, scenario in OWN_SCENARIO.items():  # the scenario plugs that FMU into that slot
         fmus = load_scenario(scenario).fmus
         assert Path(fmus[CONTROLLER_SLOTS[model]].file).name == f"{model}.fmu", (model, scenario)
+    default = load_scenario(SCENARIO).fmus  # the others run in their slot of the default scenario
+    for model in set(CONTROLLER_SLOTS) - set(OWN_SCENARIO):
+        assert CONTROLLER_SLOTS[model] in default, model
 
 
 def _model_dirs(xc: Path) -> dict[tuple[str, str], Path]:
