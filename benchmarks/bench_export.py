@@ -43,23 +43,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _c_driver() -> Path:
-    """benchmarks/fused_steps.c compiled into build/bench (gcc -O2, as the FMUs are)."""
-    exe = ROOT / "build" / "bench" / "fused_steps"
-    src = ROOT / "benchmarks" / "fused_steps.c"
-    if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
-        exe.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run(["gcc", "-O2", "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-o", str(exe), str(src),
-                        "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
-    return exe
-
 
 def c_driver_run(fmu: Path, steps: int, h: float, names: list[str], callgrind: bool = False):
     """One run of the C driver on ``fmu`` (FMI 2 CS) reading the Real variables ``names`` at the
     end: its JSON, plus ``instructions`` under callgrind (then no timing figure is meaningful)."""
+    from c_harness import compile_harness
     from fmpy import extract, read_model_description
 
     md = read_model_description(str(fmu))
@@ -67,7 +55,7 @@ def c_driver_run(fmu: Path, steps: int, h: float, names: list[str], callgrind: b
     ident = md.coSimulation.modelIdentifier
     d = Path(extract(str(fmu)))
     try:
-        cmd = [str(_c_driver()), str(d / "binaries" / "linux64" / f"{ident}.so"), ident, md.guid,
+        cmd = [str(compile_harness("fused_steps")), str(d / "binaries" / "linux64" / f"{ident}.so"), ident, md.guid,
                (d / "resources").as_uri(), str(steps), repr(h)] + [str(by_name[n]) for n in names]
         if callgrind:
             cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null"] + cmd

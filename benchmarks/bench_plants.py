@@ -35,19 +35,11 @@ sys.path.insert(0, str(ROOT / "tests" / "model"))
 
 from fmpy import extract, read_model_description  # noqa: E402
 
+from c_harness import compile_harness  # noqa: E402
 from fmu_catalog.build import build_all  # noqa: E402
 from sip_plants.plants import PLANTS  # noqa: E402
 
 WORK = ROOT / "build" / "bench"
-
-
-def _compile_harness(name: str = "fmu_calls") -> Path:
-    """benchmarks/<name>.c compiled into build/bench (fmu_calls: FMI 2, fmu_calls3: FMI 3)."""
-    exe = WORK / name
-    src = ROOT / "benchmarks" / f"{name}.c"
-    if not exe.exists() or exe.stat().st_mtime < src.stat().st_mtime:
-        subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), "-I", str(ROOT / "fmu_build" / "runtime"), "-ldl"], check=True)
-    return exe
 
 
 def _time_fmu(exe: Path, fmu: Path) -> dict:
@@ -169,9 +161,9 @@ def main() -> None:
         fmu3 = WORK / "fmi3" / p3.name
         fmu3.parent.mkdir(exist_ok=True)
         shutil.copy(p3, fmu3)
-    exe = _compile_harness()
+    exe = compile_harness("fmu_calls")
     per_plant = {name: _time_fmu(exe, path) for name, path in fmus.items()}
-    fmi3_rigid = _time_fmu(_compile_harness("fmu_calls3"), fmu3)
+    fmi3_rigid = _time_fmu(compile_harness("fmu_calls3"), fmu3)
     from pinocchio_reference import build as build_pinocchio
 
     model, _ = build_pinocchio()
