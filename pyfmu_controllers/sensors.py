@@ -85,8 +85,10 @@ PRESETS = {
 
 
 def reference_step(xd, u, prm: dict, Ts: float = W.TS):
-    """numpy version of the sensor law; returns ``(y, xd_next)``."""
-    q, qd = np.asarray(u[:9], float), np.asarray(u[9:18], float)
+    """numpy version of the sensor law; returns ``(y, xd_next)``. ``u`` = [q, qd] of n joints
+    each (the FMU's n = 9; :func:`dt1_filter` steps it with any n)."""
+    n = len(u) // 2
+    q, qd = np.asarray(u[:n], float), np.asarray(u[n:2 * n], float)
     init, xf = xd[0], np.asarray(xd[1:], float)
     delta = 2 * np.pi / 2.0 ** prm["encoder_bits"]
     qm = np.where(prm["quantize"] > 0.5, delta * np.floor(q / delta + 0.5), q) + prm["q_offset"]
@@ -101,7 +103,7 @@ def dt1_filter(q, Ts: float = W.TS, T1: float = W.DT1_TIME_CONSTANT, exact_zoh: 
                extra_samples: int = 0) -> np.ndarray:
     """The D-T1 velocity filter (6.2)-(6.3) of the Sensors FMU, offline, on the sampled angles
     ``q`` [N, n] (row k at t_k = k Ts, quantization and offsets off): returns qd_meas [N, n],
-    started at rest as the FMU is (x_0 = -c q_0, (6.3): qd_0 = 0). The same operations as
+    started at rest as the FMU is (x_0 = -c q_0, (6.3): qd_0 = 0), by stepping
     :func:`reference_step` (``e = exp(-Ts/T1)``, ``c = (1 - e)/Ts`` or ``1/T1`` with
     ``exact_zoh``). ``extra_samples`` > 0 appends that many rows with q held at its last row
     (the filter's decay after the trajectory's end)."""
@@ -114,11 +116,12 @@ def dt1_filter(q, Ts: float = W.TS, T1: float = W.DT1_TIME_CONSTANT, exact_zoh: 
         raise ValueError(f"dt1_filter: extra_samples must be a non-negative integer (value = {extra_samples})")
     if extra_samples:
         q = np.vstack([q, np.repeat(q[-1:], int(extra_samples), axis=0)])
-    e = np.exp(-Ts / T1)
-    c = 1 / T1 if exact_zoh else (1 - e) / Ts
+    n = q.shape[1]
+    prm = {"encoder_bits": 14.0, "quantize": 0.0, "q_offset": 0.0, "T1": T1,
+           "dt1_exact_zoh": float(exact_zoh), "velocity_filter": 1.0}
+    xd, rates = np.zeros(n + 1), np.zeros(n)  # xd[0] = 0: not initialized, (6.3) at the first row
     out = np.empty_like(q)
-    x = -c * q[0]  # (6.3)
     for k in range(q.shape[0]):
-        out[k] = x + c * q[k]  # (6.2a)
-        x = e * x - c * (1 - e) * q[k]  # (6.2b)
+        y, xd = reference_step(xd, np.r_[q[k], rates], prm, Ts)
+        out[k] = y[n:]
     return out
