@@ -75,17 +75,17 @@ def lag_matched_table(table, T1: float = W.DT1_TIME_CONSTANT, Ts: float = W.TS,
 
 def swingup_definition(pset: ParameterSet, trajectory, weights=W.TVLQR_SIMULATION,
                        name: str = "SwingUpLQR", lag_matched: bool = False,
-                       T1: float = W.DT1_TIME_CONSTANT) -> Component:
+                       T1: float = W.DT1_TIME_CONSTANT, design=None) -> Component:
     """TVLQR along the trajectory; also outputs the desired q_d, qd_d, tau_d of the current row
     so that the master can record tracking errors without knowing the trajectory.
     ``lag_matched``: the table's qd_d is the D-T1-filtered q_d (time constant ``T1``, the
     Sensors FMU's default discretization; :func:`lag_matched_table`), the gains designed on the
     true trajectory, and the t1 parameter's default (``finished``, the supervisor's signal of
     4.3) 5 T1 after the trajectory's end; off (default): the true qd_d (the thesis's 4.8) and
-    t1 = the trajectory's end."""
-    x_d = trajectory.x.T  # [N, 18]
-    u_d = trajectory.tau.T  # [N, 7]
-    design = design_tvlqr(trajectory.t, x_d, u_d, weights=weights, pset=pset)
+    t1 = the trajectory's end. ``design``: :func:`design_tvlqr` of this trajectory and these
+    weights when already computed (two FMUs around one trajectory share it)."""
+    if design is None:
+        design = design_tvlqr(trajectory.t, trajectory.x.T, trajectory.tau.T, weights=weights, pset=pset)
     t_end = float(trajectory.t[-1])
     if lag_matched:  # `finished` once the filter has settled (LAG_FINISH_TIME_CONSTANTS)
         t_end = round(t_end + round(LAG_FINISH_TIME_CONSTANTS * T1 / W.TS) * W.TS, 9)
@@ -133,15 +133,13 @@ def controller_definitions(pset: ParameterSet | None = None, trajectory=None,
         # the held last row at rest (static torque): the trajectory ends braking
         defs["SwingUpLQRFast"] = swingup_definition(pset, held_at_rest(load_fast_trajectory(pset), pset),
                                                     W.TVLQR_SIMULATION, "SwingUpLQRFast")
-    if "SwingUpLQRSmooth" in variants:
+    smooth_names = [n for n in ("SwingUpLQRSmooth", "SwingUpLQRSmoothLag") if n in variants]
+    if smooth_names:  # one trajectory and one TVLQR design; the lag-matched FMU only rewrites qd_d
         from pyfmu_controllers.fast_swingup import held_at_rest, load_smooth_trajectory
 
-        defs["SwingUpLQRSmooth"] = swingup_definition(pset, held_at_rest(load_smooth_trajectory(pset), pset),
-                                                      W.TVLQR_SIMULATION, "SwingUpLQRSmooth")
-    if "SwingUpLQRSmoothLag" in variants:
-        from pyfmu_controllers.fast_swingup import held_at_rest, load_smooth_trajectory
-
-        defs["SwingUpLQRSmoothLag"] = swingup_definition(
-            pset, held_at_rest(load_smooth_trajectory(pset), pset), W.TVLQR_SIMULATION, "SwingUpLQRSmoothLag",
-            lag_matched=True)
+        smooth = held_at_rest(load_smooth_trajectory(pset), pset)
+        design = design_tvlqr(smooth.t, smooth.x.T, smooth.tau.T, weights=W.TVLQR_SIMULATION, pset=pset)
+        for n in smooth_names:
+            defs[n] = swingup_definition(pset, smooth, W.TVLQR_SIMULATION, n,
+                                         lag_matched=n == "SwingUpLQRSmoothLag", design=design)
     return defs
