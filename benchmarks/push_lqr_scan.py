@@ -39,11 +39,19 @@ PUSH_AXES = ["push_px", "push_mx", "push_py", "push_my"]
 #: 0.15-0.24 N s): a largest level passed here is one of protocol 1's if it is <= 0.02
 PUSH_LEVELS = [0.004, 0.006, 0.008, 0.010, 0.012, 0.014, 0.016, 0.018, 0.020, 0.025, 0.030, 0.040, 0.050]
 
-BASES = {
-    "sr-inverse": {"cascade.sr_lambda_max": 0.1, "cascade.q_r0[4]": 1.35},
-    "thesis": {},
-    "sr-only": {"cascade.sr_lambda_max": 0.1},
-}
+BASE_NAMES = ("sr-inverse", "sr-only", "thesis")
+
+
+def base_parameters(base: str) -> dict:
+    """The parameters under a candidate's gains: the shipped score variants ``sr-inverse`` and
+    ``thesis`` (cosim/score/variants.toml), or ``sr-only``: sr-inverse's singularity-robust
+    inverse without its r0 retreat (r0 of 3.22)."""
+    from cosim.score import shipped_variants
+
+    shipped = {v.name: dict(v.parameters) for v in shipped_variants()}
+    if base == "sr-only":
+        return {k: x for k, x in shipped["sr-inverse"].items() if k != "cascade.q_r0[4]"}
+    return shipped[base]
 
 
 def grid(name: str) -> list[tuple]:
@@ -115,7 +123,7 @@ def design(c: tuple):
 
 
 def parameters(g: dict, base: str, inner: float | None) -> dict:
-    p = dict(BASES[base])
+    p = base_parameters(base)
     p["cascade.k_q8[1..5]"] = [float(x) for x in g["q8"]]
     p["cascade.k_q9[1..5]"] = [float(x) for x in g["q9"]]
     if inner is not None:
@@ -124,8 +132,13 @@ def parameters(g: dict, base: str, inner: float | None) -> dict:
     return p
 
 
-def _toml(v) -> str:
-    return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (list, tuple)) else repr(v)
+def toml_value(v) -> str:
+    """A parameter value as TOML (floats in full precision, repr of the float64)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
 
 
 def gains_toml(c: tuple, base: str = "sr-inverse", q4: float | None = None) -> str:
@@ -135,7 +148,7 @@ def gains_toml(c: tuple, base: str = "sr-inverse", q4: float | None = None) -> s
     p = parameters(design(c)[0], base, None)
     if q4 is not None:
         p["cascade.q_r0[4]"] = q4
-    return "parameters = { " + ", ".join(f'"{k}" = {_toml(v)}' for k, v in p.items()) + " }"
+    return "parameters = { " + ", ".join(f'"{k}" = {toml_value(v)}' for k, v in p.items()) + " }"
 
 
 def table(recs: list[dict]) -> str:
@@ -191,7 +204,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid")
     ap.add_argument("--candidate", action="append", default=[])
-    ap.add_argument("--base", default="sr-inverse", choices=sorted(BASES),
+    ap.add_argument("--base", default="sr-inverse", choices=BASE_NAMES,
                     help="parameters under the gains: sr-inverse (SR inverse + q_r0[4] = 1.35), "
                          "sr-only (SR inverse, r0 of 3.22), thesis")
     ap.add_argument("--inner", type=float, action="append", default=None,
@@ -258,7 +271,7 @@ def main(argv=None) -> int:
     variants, meta = [], {}
     if a.include_base:
         name = f"base:{a.base}"
-        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=dict(BASES[a.base])))
+        variants.append(ScoreVariant(name=name, source="scan", key=name, parameters=base_parameters(a.base)))
         meta[name] = {"candidate": None, "inner": None, "base": a.base}
     for c, inner, q4 in itertools.product(cands, inners, a.q4 or [None]):
         g, fastest, slowest = design(c)

@@ -30,16 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .push_lqr_scan import toml_value
+
 T_PUSH = 3.5
 DURATION = 0.05
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else str(v)
 
 
 def scenario_text(cascade: dict, direction: str, impulse: float, stop_time: float) -> str:
@@ -47,12 +41,12 @@ def scenario_text(cascade: dict, direction: str, impulse: float, stop_time: floa
     sign = 1.0 if direction[0] == "+" else -1.0
     fx = [sign * F, 0.0] if direction[1] == "x" else [0.0, 0.0]
     fy = [sign * F, 0.0] if direction[1] == "y" else [0.0, 0.0]
-    casc = ", ".join(f'"{k}" = {_toml_value(v)}' for k, v in cascade.items())
+    casc = ", ".join(f'"{k}" = {toml_value(v)}' for k, v in cascade.items())
     return (f'extends = "thesis-stabilization"\nname = "push-response"\nstop_time = {stop_time}\n'
             f'[fmus.cascade]\nparameters = {{ {casc} }}\n'
             f'[fmus.disturbance]\nparameters = {{ "t_start[1..2]" = [{T_PUSH}, {stop_time + 1.0}], '
-            f'"duration[1..2]" = [{DURATION}, {DURATION}], "F_x[1..2]" = {_toml_value(fx)}, '
-            f'"F_y[1..2]" = {_toml_value(fy)} }}\n')
+            f'"duration[1..2]" = [{DURATION}, {DURATION}], "F_x[1..2]" = {toml_value(fx)}, '
+            f'"F_y[1..2]" = {toml_value(fy)} }}\n')
 
 
 def response(cascade: dict, direction: str, impulse: float, stop_time: float = 20.0,
