@@ -65,6 +65,25 @@ def build_reported(out: Path, json_out: bool, **kw) -> int:
     return rc
 
 
+def retry_after_build(call, json_out: bool, *, quiet: bool, prog: str, names=None,
+                      may_build: bool = True):
+    """``(call(), 0)``; when ``call`` fails because the project's FMUs are not built yet (a
+    ScenarioError with :data:`~cosim.resolve.BUILD_HINT` about build/fmus: a fresh clone after
+    `cosim run`, which builds only the default scenario's), build ``names`` (default: all) into
+    build/fmus once, as `cosim run` does, and call again: ``(None, rc)`` if that build failed.
+    Any other error, and a second failure, propagate to the caller, which reports them."""
+    from .resolve import BUILD_HINT
+    from .scenario import ScenarioError
+
+    try:
+        return call(), 0
+    except ScenarioError as e:
+        if not (may_build and e.hint == BUILD_HINT and "build/fmus" in e.message):
+            raise
+    rc = build_reported(PROJECT_FMU_DIR, json_out, quiet=quiet, names=names, prog=prog)
+    return (None, rc) if rc else (call(), 0)
+
+
 def project_fmus_needed(scenario, fmu_dir: str | None = None,
                         project_dir: Path = PROJECT_FMU_DIR) -> list[str]:
     """The project FMUs (``cosim build`` names) that ``scenario`` takes from ./build/fmus (or

@@ -104,8 +104,7 @@ def _levels(items: list[str]) -> dict[str, list]:
 
 
 def main(args) -> int:
-    from ..commands import PROJECT_FMU_DIR, build_reported
-    from ..resolve import BUILD_HINT
+    from ..commands import retry_after_build
     from ..scenario import ScenarioError
     from ..sweep import SchedulerError, SweepInterrupted
     from . import load_protocol, score, shipped_variants
@@ -122,34 +121,25 @@ def main(args) -> int:
         for a in prot.axes:
             print(f"axis {a.name} [{a.unit}] ({len(a.levels)} levels): {a.description}")
         return 0
-    built = False
-    while True:
-        try:
-            result = score(args.variants, quick=args.quick, protocol=args.protocol,
-                           axes=[a.strip() for a in args.axes.split(",")] if args.axes else None,
-                           levels=_levels(args.levels) or None, out_dir=args.out,
-                           overwrite=args.overwrite, fmu_dir=args.fmu_dir,
-                           stop_time=args.stop_time, n_workers=args.workers,
-                           scheduler=args.scheduler, quiet=quiet, plots=not args.no_plots)
-            break
-        except ScenarioError as e:
-            # the project's FMUs not built yet (a fresh clone after `cosim run`, which builds
-            # only the default scenario's): build them all, as `cosim sweep` does, check again
-            if not built and args.fmu_dir is None and e.hint == BUILD_HINT \
-                    and "build/fmus" in e.message:
-                rc = build_reported(PROJECT_FMU_DIR, args.json, quiet=quiet, prog="cosim score")
-                if rc:
-                    return rc
-                built = True
-                continue
-            report("cosim score", e, args.json)
-            return 2
-        except (FileExistsError, SchedulerError) as e:
-            report("cosim score", e, args.json)
-            return 2
-        except SweepInterrupted as e:
-            report("cosim score", e, args.json)
-            return 130
+    def run():
+        return score(args.variants, quick=args.quick, protocol=args.protocol,
+                     axes=[a.strip() for a in args.axes.split(",")] if args.axes else None,
+                     levels=_levels(args.levels) or None, out_dir=args.out,
+                     overwrite=args.overwrite, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
+                     n_workers=args.workers, scheduler=args.scheduler, quiet=quiet,
+                     plots=not args.no_plots)
+
+    try:  # the project's FMUs not built yet: all of them built once, as `cosim sweep` does
+        result, rc = retry_after_build(run, args.json, quiet=quiet, prog="cosim score",
+                                       may_build=args.fmu_dir is None)
+    except (ScenarioError, FileExistsError, SchedulerError) as e:
+        report("cosim score", e, args.json)
+        return 2
+    except SweepInterrupted as e:
+        report("cosim score", e, args.json)
+        return 130
+    if rc:
+        return rc
     if args.readme:
         store(result)
         src = Path(__file__).resolve().parents[2] / "README.md"

@@ -164,8 +164,7 @@ def _plural(n: int, word: str) -> str:
 
 
 def _main(args, specs, quiet, client) -> int:
-    from ..commands import PROJECT_FMU_DIR, build_reported
-    from ..resolve import BUILD_HINT
+    from ..commands import PROJECT_FMU_DIR, build_reported, retry_after_build
     from ..scenario import ScenarioError
     from . import SchedulerError, SweepInterrupted, load_spec, sweep
     from ..results import OutDirError
@@ -185,21 +184,14 @@ def _main(args, specs, quiet, client) -> int:
         if rc:
             return rc
         built = known
-    while True:
-        try:
-            loaded = [load_spec(s) for s in specs]  # every spec checked before any run
-            break
-        except ScenarioError as e:
-            # the project's FMUs not built yet: build them (as `cosim run` does), check again
-            if not built and e.hint == BUILD_HINT and "build/fmus" in e.message:
-                rc = build_reported(Path("build/fmus"), args.json, quiet=quiet,
-                                    names=list(needed) or None, prog="cosim sweep")
-                if rc:
-                    return rc
-                built = True
-                continue
-            report("cosim sweep", e, args.json)
-            return 2
+    try:  # every spec checked before any run
+        loaded, rc = retry_after_build(lambda: [load_spec(s) for s in specs], args.json, quiet=quiet,
+                                       prog="cosim sweep", names=list(needed) or None, may_build=not built)
+    except ScenarioError as e:
+        report("cosim sweep", e, args.json)
+        return 2
+    if rc:
+        return rc
     if args.check:
         from .runner import estimate
 
